@@ -1,0 +1,42 @@
+"""``python -m tailsitter_fmu COMMAND``: a thin layer over the library.
+
+Each command lives in its own module ``cli_<command>.py`` exposing ``add_parser(subparsers)`` and
+``run(args) -> int``.  Errors the user can fix (bad parameters, bad paths, bad scenario files) are
+printed as one line ``error: ...`` with exit code 2; nothing half-written is left behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS = ("build", "trim", "simulate")
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed without a traceback."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tailsitter_fmu", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    modules = {}
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f"tailsitter_fmu.cli_{name}")
+        except ModuleNotFoundError as e:
+            if e.name == f"tailsitter_fmu.cli_{name}":
+                continue
+            raise
+        mod.add_parser(sub)
+        modules[name] = mod
+    args = parser.parse_args(argv)
+    from .files import OutputPathError
+    from .parameters import ParameterError
+
+    try:
+        return int(modules[args.command].run(args))
+    except (UserError, ParameterError, OutputPathError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2

@@ -1,0 +1,157 @@
+"""Vehicle parameters: defaults from the variable table, files, overrides, checks, Phi matrices.
+
+The checks here are the same as the FMU's at fmi2ExitInitializationMode (fmu_src/model.c,
+``model_check``): a parameter set that one accepts, the other accepts too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .variables import BY_NAME, PARAMETERS, VEHICLE_PARAMETERS, defaults
+
+Params = dict[str, float]
+
+# Parameters that must be strictly positive (the FMU rejects zero or negative values).
+POSITIVE = ("mass", "rho", "chord", "span", "wing_area", "prop_radius", "kf", "omega_max",
+            "delta_max", "phi", "default_tolerance", "max_step", "fixed_step")
+NON_NEGATIVE = ("km", "Jpx", "Jpn", "dry_area", "g")
+
+
+class ParameterError(ValueError):
+    """A parameter set the model cannot accept; the message names the parameter and the value."""
+
+
+def default_parameters() -> Params:
+    """The MAVion defaults, exactly the FMU's start values."""
+    return defaults(PARAMETERS)
+
+
+def _coerce(name: str, value: object) -> float:
+    if name not in BY_NAME or BY_NAME[name].causality != "parameter":
+        known = ", ".join(VEHICLE_PARAMETERS)
+        raise ParameterError(f"unknown parameter {name!r} (vehicle parameters are: {known})")
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ParameterError(f"parameter {name!r}: {value!r} is not a number")
+    try:
+        x = float(value)
+    except ValueError:
+        raise ParameterError(f"parameter {name!r}: {value!r} is not a number") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"parameter {name!r} = {x!r} is not finite")
+    return x
+
+
+def with_overrides(base: Mapping[str, float] | None = None, overrides: Mapping[str, object] | None = None) -> Params:
+    """A copy of ``base`` (default: the defaults) with ``overrides`` applied and type-checked."""
+    out = dict(default_parameters() if base is None else base)
+    for k, v in (overrides or {}).items():
+        out[k] = _coerce(k, v)
+    return out
+
+
+def parse_assignments(items: Iterable[str]) -> dict[str, float]:
+    """Parse ``["mass=0.5", "kf=5e-6"]`` (the CLI's ``--set``) into a dict."""
+    out: dict[str, float] = {}
+    for item in items:
+        if "=" not in item:
+            raise ParameterError(f"override {item!r} is not of the form name=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = _coerce(k.strip(), v.strip())
+    return out
+
+
+def load_parameter_file(path: str | Path) -> dict[str, float]:
+    """Read a flat parameter file: TOML (``mass = 0.5``) or JSON (``{"mass": 0.5}``)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ParameterError(f"cannot read parameter file {str(p)!r}: {e.strerror}") from None
+    try:
+        data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
+    except (ValueError, tomllib.TOMLDecodeError) as e:
+        raise ParameterError(f"parameter file {str(p)!r} is malformed: {e}") from None
+    if not isinstance(data, dict):
+        raise ParameterError(f"parameter file {str(p)!r} must hold a table of name = value")
+    if "parameters" in data and isinstance(data["parameters"], dict) and len(data) == 1:
+        data = data["parameters"]
+    return {k: _coerce(k, v) for k, v in data.items()}
+
+
+@dataclass(frozen=True)
+class PhiModel:
+    """The constant Phi of Eq. 20 for the thin-airfoil class, with the geometry it needs."""
+
+    Phi_fv: np.ndarray  # Eq. 65
+    Phi_fw: np.ndarray  # Sec. IV.C: transpose of Phi_mv
+    Phi_mv: np.ndarray  # Eq. 67-68
+    Phi_mw: np.ndarray  # Eq. 60
+    B: np.ndarray  # Eq. 11
+
+    @property
+    def Phi(self) -> np.ndarray:
+        return np.block([[self.Phi_fv, self.Phi_fw], [self.Phi_mv, self.Phi_mw]])
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v x] of Eq. 3."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def phi_model(p: Mapping[str, float]) -> PhiModel:
+    """Build Phi from the parameters exactly as fmu_src/model.c does."""
+    B = np.diag([p["span"], p["chord"], p["span"]])
+    Phi_fv = np.diag([p["Cd0"], p["Cy0"], p["Cla"] + p["Cd0"]])  # Eq. 65 (with Eq. 62)
+    r = np.array([p["ac_offset"], 0.0, 0.0])
+    Phi_mv = np.linalg.inv(B) @ skew(r) @ Phi_fv  # Eq. 67 (Eq. 68 for r along b1)
+    Phi_mw = np.diag([p["phi_mw_p"], p["phi_mw_q"], p["phi_mw_r"]])  # Eq. 60
+    return PhiModel(Phi_fv, Phi_mv.T.copy(), Phi_mv, Phi_mw, B)
+
+
+def check(p: Mapping[str, float]) -> None:
+    """Raise ParameterError for a parameter set the FMU would reject (same rules as model_check)."""
+    for k in PARAMETERS:
+        if k not in p:
+            raise ParameterError(f"parameter {k!r} is missing")
+        if not math.isfinite(p[k]):
+            raise ParameterError(f"parameter {k!r} = {p[k]!r} is not finite")
+    for k in POSITIVE:
+        if not p[k] > 0.0:
+            raise ParameterError(f"parameter {k!r} = {p[k]:.17g} must be > 0")
+    for k in NON_NEGATIVE:
+        if not p[k] >= 0.0:
+            raise ParameterError(f"parameter {k!r} = {p[k]:.17g} must be >= 0")
+    if not p["dry_area"] <= p["wing_area"]:
+        raise ParameterError(f"parameter 'dry_area' = {p['dry_area']:.17g} exceeds wing_area = {p['wing_area']:.17g}")
+    if int(p["solver"]) not in (0, 1) or p["solver"] != int(p["solver"]):
+        raise ParameterError(f"parameter 'solver' = {p['solver']!r} must be 0 (adaptive) or 1 (RK4)")
+    J = np.array([[p["Jxx"], p["Jxy"], p["Jxz"]], [p["Jxy"], p["Jyy"], p["Jyz"]], [p["Jxz"], p["Jyz"], p["Jzz"]]])
+    ev = np.linalg.eigvalsh(J)
+    if not ev[0] > 0.0:
+        raise ParameterError(f"inertia J (Jxx..Jyz) is not positive definite: smallest eigenvalue {ev[0]:.6g}")
+    Phi = phi_model(p).Phi
+    ev = np.linalg.eigvalsh(0.5 * (Phi + Phi.T))
+    if not ev[0] > 0.0:
+        raise ParameterError(
+            "Phi (Cd0, Cy0, Cla, ac_offset, phi_mw_*) is not positive definite as Theorem III.1 requires: "
+            f"smallest eigenvalue {ev[0]:.6g}")
+
+
+def hover_omega(p: Mapping[str, float]) -> float:
+    """Propeller speed of the hover equilibrium (pitch 90 deg, delta = 0, no wind).
+
+    Thrust minus the propwash drag of Eq. 79 on the wet wing balances the weight:
+    2 T - 2 (S_wet/2)/(2 Sp) Cd0 T = m g.
+    """
+    Sp = math.pi * p["prop_radius"] ** 2
+    s_wet = p["wing_area"] - p["dry_area"]
+    T = p["mass"] * p["g"] / (2.0 - s_wet * p["Cd0"] / (2.0 * Sp))
+    return math.sqrt(T / p["kf"])

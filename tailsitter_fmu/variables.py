@@ -1,0 +1,214 @@
+"""The single source of truth for the FMU's variables.
+
+Every variable of the FMU (name, value reference, type, causality, variability, unit, start
+value, description) is declared here once.  ``build.py`` generates ``modelDescription.xml`` and the
+C header ``variables.h`` (value-reference macros and start values) from this table, and the Python
+side (parameters, trim, simulation) reads its defaults from it.  Nothing else lists them.
+
+Defaults are the MAVion set (shared/reference/mavion-parameters.md); the decisions taken where the
+sources disagree are written down in docs/model.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+Causality = Literal["input", "output", "parameter"]
+VarType = Literal["Real", "Integer"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    vr: int
+    type: VarType
+    causality: Causality
+    description: str
+    unit: str = ""
+    display_unit: str = ""
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    group: str = ""
+
+    @property
+    def variability(self) -> str:
+        return "fixed" if self.causality == "parameter" else "continuous" if self.type == "Real" else "discrete"
+
+    @property
+    def c_name(self) -> str:
+        return "VR_" + self.name
+
+
+# --- unit definitions: name -> (base-unit exponents, display units {name: factor}) -------------
+DEG = 180.0 / math.pi
+UNITS: dict[str, tuple[dict[str, int], dict[str, float]]] = {
+    "m": ({"m": 1}, {}),
+    "m/s": ({"m": 1, "s": -1}, {"km/h": 3.6}),
+    "m/s2": ({"m": 1, "s": -2}, {}),
+    "m2": ({"m": 2}, {}),
+    "kg": ({"kg": 1}, {}),
+    "kg/m3": ({"kg": 1, "m": -3}, {}),
+    "kg.m2": ({"kg": 1, "m": 2}, {}),
+    "rad": ({"rad": 1}, {"deg": DEG}),
+    "rad/s": ({"rad": 1, "s": -1}, {"deg/s": DEG, "rpm": 60.0 / (2.0 * math.pi)}),
+    "1/rad": ({"rad": -1}, {"1/deg": 1.0 / DEG}),
+    "N": ({"kg": 1, "m": 1, "s": -2}, {}),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, {}),
+    "N.s2/rad2": ({"kg": 1, "m": 1, "rad": -2}, {}),
+    "N.m.s2/rad2": ({"kg": 1, "m": 2, "rad": -2}, {}),
+    "s": ({"s": 1}, {"ms": 1000.0}),
+    "1": ({}, {}),
+}
+
+_rows: list[tuple] = []
+
+
+def _add(name: str, causality: Causality, description: str, unit: str = "", start: float | None = None,
+         display_unit: str = "", vtype: VarType = "Real", vmin: float | None = None,
+         vmax: float | None = None, group: str = "") -> None:
+    _rows.append((name, vtype, causality, description, unit, display_unit, start, vmin, vmax, group))
+
+
+# Inputs ----------------------------------------------------------------------------------------
+_add("omega1", "input", "Left propeller speed, signed about b1 (w1 < 0 in normal flight); saturated at +-omega_max", "rad/s", 0.0, "rpm", group="input")
+_add("omega2", "input", "Right propeller speed, signed about b1 (w2 > 0 in normal flight); saturated at +-omega_max", "rad/s", 0.0, "rpm", group="input")
+_add("delta1", "input", "Left elevon deflection, positive trailing edge down (nose-down moment); saturated at +-delta_max", "rad", 0.0, "deg", group="input")
+_add("delta2", "input", "Right elevon deflection, positive trailing edge down (nose-down moment); saturated at +-delta_max", "rad", 0.0, "deg", group="input")
+_add("wind_n", "input", "Wind velocity (air w.r.t. ground), north component", "m/s", 0.0, group="input")
+_add("wind_e", "input", "Wind velocity (air w.r.t. ground), east component", "m/s", 0.0, group="input")
+_add("wind_d", "input", "Wind velocity (air w.r.t. ground), down component", "m/s", 0.0, group="input")
+
+# Outputs ---------------------------------------------------------------------------------------
+for _n, _d in (("pos_n", "north"), ("pos_e", "east"), ("pos_d", "down")):
+    _add(_n, "output", f"Position of the centre of mass, {_d} (NED)", "m", group="output")
+for _n, _d in (("vel_n", "north"), ("vel_e", "east"), ("vel_d", "down")):
+    _add(_n, "output", f"Inertial velocity, {_d} (NED)", "m/s", group="output")
+for _n, _d in (("u", "b1 (nose)"), ("v", "b2 (right wing)"), ("w", "b3 (belly)")):
+    _add(_n, "output", f"Inertial velocity in body axes, {_d}", "m/s", group="output")
+for _n, _d in (("p", "b1 (roll)"), ("q", "b2 (pitch)"), ("r", "b3 (yaw)")):
+    _add(_n, "output", f"Body angular rate about {_d}", "rad/s", display_unit="deg/s", group="output")
+for _n, _d in (("quat_w", "scalar part"), ("quat_x", "x part"), ("quat_y", "y part"), ("quat_z", "z part")):
+    _add(_n, "output", f"Attitude quaternion body->NED (Hamilton, Eq. 90), {_d}", "1", group="output")
+_add("roll", "output", "Roll angle (ZYX Euler, display only)", "rad", display_unit="deg", group="output")
+_add("pitch", "output", "Pitch angle (ZYX Euler, display only; +90 deg = nose up, hover)", "rad", display_unit="deg", group="output")
+_add("yaw", "output", "Yaw angle (ZYX Euler, display only)", "rad", display_unit="deg", group="output")
+_add("airspeed", "output", "Air-relative speed |v_b - wind_b| (display only)", "m/s", group="output")
+_add("alpha", "output", "Angle of attack atan2(w_a, u_a), 0 at zero airspeed (display only, not used by the model)", "rad", display_unit="deg", group="output")
+_add("beta", "output", "Sideslip atan2(v_a, sqrt(u_a^2 + w_a^2)), 0 at zero airspeed (display only)", "rad", display_unit="deg", group="output")
+_add("thrust1", "output", "Left propeller thrust kf*omega1^2 (Eq. 93)", "N", group="output")
+_add("thrust2", "output", "Right propeller thrust kf*omega2^2 (Eq. 93)", "N", group="output")
+for _n, _d in (("F_x", "b1"), ("F_y", "b2"), ("F_z", "b3")):
+    _add(_n, "output", f"Total aerodynamic + propulsive force (no gravity), {_d} (Eq. 97)", "N", group="output")
+for _n, _d in (("M_x", "b1"), ("M_y", "b2"), ("M_z", "b3")):
+    _add(_n, "output", f"Total moment about the centre of mass, {_d} (Eq. 98 with Eq. 88)", "N.m", group="output")
+
+# Initial state -----------------------------------------------------------------------------------
+for _n, _d in (("pos_n0", "north"), ("pos_e0", "east"), ("pos_d0", "down")):
+    _add(_n, "parameter", f"Initial position, {_d} (NED)", "m", 0.0, group="initial")
+for _n, _d in (("u0", "b1"), ("v0", "b2"), ("w0", "b3")):
+    _add(_n, "parameter", f"Initial inertial velocity in body axes, {_d}", "m/s", 0.0, group="initial")
+for _n, _d in (("p0", "b1"), ("q0", "b2"), ("r0", "b3")):
+    _add(_n, "parameter", f"Initial body rate about {_d}", "rad/s", 0.0, "deg/s", group="initial")
+_add("roll0", "parameter", "Initial roll angle (ZYX Euler)", "rad", 0.0, "deg", group="initial")
+_add("pitch0", "parameter", "Initial pitch angle (ZYX Euler; pi/2 = hover attitude)", "rad", math.pi / 2, "deg", group="initial")
+_add("yaw0", "parameter", "Initial yaw angle (ZYX Euler)", "rad", 0.0, "deg", group="initial")
+
+# Vehicle: MAVion defaults ------------------------------------------------------------------------
+_add("mass", "parameter", "Vehicle mass m", "kg", 0.438, vmin=0.0, group="vehicle")
+_add("g", "parameter", "Gravitational acceleration (along NED down)", "m/s2", 9.81, group="vehicle")
+_add("rho", "parameter", "Air density", "kg/m3", 1.225, vmin=0.0, group="vehicle")
+_add("Jxx", "parameter", "Body inertia J_11 about the centre of mass", "kg.m2", 0.0036, group="vehicle")
+_add("Jyy", "parameter", "Body inertia J_22", "kg.m2", 0.0036, group="vehicle")
+_add("Jzz", "parameter", "Body inertia J_33", "kg.m2", 0.0072, group="vehicle")
+_add("Jxy", "parameter", "Body inertia J_12 = J_21 (symmetric by construction)", "kg.m2", 0.0, group="vehicle")
+_add("Jxz", "parameter", "Body inertia J_13 = J_31", "kg.m2", 0.0, group="vehicle")
+_add("Jyz", "parameter", "Body inertia J_23 = J_32", "kg.m2", 0.0, group="vehicle")
+_add("Jpx", "parameter", "Propeller inertia about its axis (Eq. 87)", "kg.m2", 3.46e-6, group="vehicle")
+_add("Jpn", "parameter", "Propeller inertia about a diameter (Eq. 87)", "kg.m2", 0.0, group="vehicle")
+_add("kf", "parameter", "Thrust coefficient, T = kf w^2 (Eq. 93)", "N.s2/rad2", 4.48e-6, vmin=0.0, group="vehicle")
+_add("km", "parameter", "Reaction torque coefficient, N = -sign(w) km w^2 b1 (Eq. 94)", "N.m.s2/rad2", 2.4e-7, vmin=0.0, group="vehicle")
+_add("chord", "parameter", "Reference chord c (B = diag(b, c, b), Eq. 11)", "m", 0.21, vmin=0.0, group="vehicle")
+_add("span", "parameter", "Reference span b", "m", 0.42, vmin=0.0, group="vehicle")
+_add("wing_area", "parameter", "Reference wing area S (both half wings)", "m2", 0.0882, vmin=0.0, group="vehicle")
+_add("dry_area", "parameter", "Wing area outside the propwash, both halves together (Sec. VI.B); 0 = all wet", "m2", 0.0, vmin=0.0, group="vehicle")
+_add("prop_radius", "parameter", "Propeller radius R; disk area Sp = pi R^2", "m", 0.105, vmin=0.0, group="vehicle")
+_add("Cd0", "parameter", "Minimum drag coefficient, phi_11 of Phi_fv (Eqs. 64-65)", "1", 0.1, group="vehicle")
+_add("Cy0", "parameter", "Side-force coefficient, phi_22 of Phi_fv (Eq. 65)", "1", 0.1, group="vehicle")
+_add("Cla", "parameter", "Lift slope, phi_33 = Cla + Cd0 (Eq. 62; thin airfoil 2 pi)", "1/rad", 2.0 * math.pi, group="vehicle")
+_add("ac_offset", "parameter", "Aerodynamic centre position along b1 w.r.t. the CG, Delta r (Eq. 68; < 0: AC behind CG)", "m", -0.021, group="vehicle")
+_add("phi_mw_p", "parameter", "Phi_mw_11 = Clp/2 magnitude, roll damping (Eq. 60)", "1", 0.25, group="vehicle")
+_add("phi_mw_q", "parameter", "Phi_mw_22 = Cmq/2 magnitude, pitch damping (Eq. 60)", "1", 0.25, group="vehicle")
+_add("phi_mw_r", "parameter", "Phi_mw_33 = Cnr/2 magnitude, yaw damping (Eq. 60)", "1", 0.25, group="vehicle")
+_add("phi", "parameter", "Rotational weight of the phi norm, eta = sqrt(|v|^2 + phi |B w|^2) (Eq. 17); > 0 required by Theorem III.1", "1", 0.1, vmin=0.0, group="vehicle")
+_add("xi_f", "parameter", "Elevon force effectiveness, b2 component of xi_f (Eq. 95)", "1/rad", 0.33, group="vehicle")
+_add("xi_m", "parameter", "Elevon moment effectiveness, b2 component of xi_m (moment twin of Eq. 95)", "1/rad", 0.66, group="vehicle")
+for _i, _side, _y in ((1, "left", -0.105), (2, "right", 0.105)):
+    for _ax, _val in (("x", 0.0315), ("y", _y), ("z", 0.0)):
+        _add(f"p{_i}_{_ax}", "parameter", f"Propeller {_i} ({_side}) position from the CG, b{'xyz'.index(_ax) + 1} (Eq. 98)", "m", _val, group="vehicle")
+for _i, _side, _y in ((1, "left", -0.105), (2, "right", 0.105)):
+    for _ax, _val in (("x", 0.0), ("y", _y), ("z", 0.0)):
+        _add(f"a{_i}_{_ax}", "parameter", f"Half-wing {_i} ({_side}) aerodynamic arm from the CG, b{'xyz'.index(_ax) + 1} (Eq. 98)", "m", _val, group="vehicle")
+_add("omega_max", "parameter", "Propeller speed limit |omega_i| <= omega_max", "rad/s", 850.0, "rpm", vmin=0.0, group="vehicle")
+_add("delta_max", "parameter", "Elevon deflection limit |delta_i| <= delta_max", "rad", 0.5, "deg", vmin=0.0, group="vehicle")
+
+# Solver ----------------------------------------------------------------------------------------
+_add("default_tolerance", "parameter", "Relative (and absolute) tolerance of the adaptive solver when fmi2SetupExperiment gives none", "1", 1e-6, vmin=0.0, group="solver")
+_add("max_step", "parameter", "Largest internal step of the adaptive solver", "s", 0.02, "ms", vmin=0.0, group="solver")
+_add("fixed_step", "parameter", "Internal step of the fixed-step RK4 solver (each communication step is split into equal substeps no longer than this)", "s", 0.001, "ms", vmin=0.0, group="solver")
+_add("solver", "parameter", "Integrator: 0 = adaptive Dormand-Prince 5(4), 1 = fixed-step classical RK4", vtype="Integer", start=0, vmin=0, vmax=1, group="solver")
+
+INTEGER_VR_BASE = 1000
+
+
+def _build() -> tuple[Variable, ...]:
+    out: list[Variable] = []
+    n_real = 0
+    n_int = 0
+    for name, vtype, caus, desc, unit, dunit, start, vmin, vmax, group in _rows:
+        if vtype == "Real":
+            vr = n_real
+            n_real += 1
+        else:
+            vr = INTEGER_VR_BASE + n_int
+            n_int += 1
+        out.append(Variable(name, vr, vtype, caus, desc, unit, dunit, start, vmin, vmax, group))
+    names = [v.name for v in out]
+    if len(set(names)) != len(names):
+        raise RuntimeError("duplicate variable name in the variable table")
+    for v in out:
+        if v.unit and v.unit not in UNITS:
+            raise RuntimeError(f"variable {v.name}: unit {v.unit!r} is not in UNITS")
+        if v.display_unit and v.display_unit not in UNITS[v.unit][1]:
+            raise RuntimeError(f"variable {v.name}: display unit {v.display_unit!r} not defined for {v.unit}")
+    return tuple(out)
+
+
+VARIABLES: tuple[Variable, ...] = _build()
+BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
+INPUTS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.causality == "input")
+OUTPUTS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.causality == "output")
+PARAMETERS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.causality == "parameter")
+VEHICLE_PARAMETERS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.group == "vehicle")
+INITIAL_STATE_PARAMETERS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.group == "initial")
+N_REAL: int = sum(1 for v in VARIABLES if v.type == "Real")
+N_INTEGER: int = sum(1 for v in VARIABLES if v.type == "Integer")
+
+MODEL_NAME = "TailSitter"
+MODEL_IDENTIFIER = "TailSitter"
+# Outputs that depend directly (algebraically) on the inputs at the same instant.
+FEEDTHROUGH: dict[str, tuple[str, ...]] = {
+    "airspeed": ("wind_n", "wind_e", "wind_d"),
+    "alpha": ("wind_n", "wind_e", "wind_d"),
+    "beta": ("wind_n", "wind_e", "wind_d"),
+    "thrust1": ("omega1",),
+    "thrust2": ("omega2",),
+    **{n: INPUTS for n in ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")},
+}
+
+
+def defaults(names: tuple[str, ...] = PARAMETERS) -> dict[str, float]:
+    """Start values of the named variables (the FMU's defaults)."""
+    return {n: float(BY_NAME[n].start) for n in names if BY_NAME[n].start is not None}
