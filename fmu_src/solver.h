@@ -1,0 +1,31 @@
+/* Integrators for the FMU's step function: an embedded Dormand-Prince 5(4) pair with error
+ * control and a fixed-step classical RK4.  Both land exactly on the end of the interval, work on
+ * the caller's workspace and never allocate. */
+#ifndef TAILSITTER_SOLVER_H
+#define TAILSITTER_SOLVER_H
+
+#include <stddef.h>
+
+#include "model.h"
+
+typedef void (*RhsFn)(void *ctx, const double *x, double *dx);
+
+typedef struct {
+    double k[7][NX];
+    double y_new[NX], y_err[NX], y_stage[NX];
+    double h_next;          /* step-size proposal carried over between communication steps */
+    unsigned long n_rhs, n_steps, n_rejected;
+} SolverWork;
+
+enum { SOLVER_OK = 0, SOLVER_STEP_UNDERFLOW = 1, SOLVER_NOT_FINITE = 2, SOLVER_TOO_MANY_STEPS = 3 };
+
+/* Integrates x from t0 to t1 (t1 > t0) in place.  On failure x is unspecified: callers keep a copy.
+ * rtol and atol scale the error as |err_i| <= atol + rtol * max(|y_i|, |y_new_i|); hmax bounds the
+ * step; after each accepted step the quaternion is renormalised. */
+int dopri5_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], double t0, double t1, double rtol,
+                     double atol, double hmax);
+
+/* n = ceil((t1 - t0) / hmax) equal RK4 steps. */
+int rk4_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], double t0, double t1, double hmax);
+
+#endif
