@@ -36,6 +36,7 @@ of its terms, below the 1e-9 residual the tests demand of every point.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 from collections.abc import Iterator, Mapping
@@ -47,6 +48,7 @@ import numpy as np
 
 from .files import atomic_open, check_writable
 from .parameters import ParameterError, check, default_parameters, phi_model, skew, with_overrides
+from .variables import PARAMETERS
 
 RTOL = 1e-10
 MAX_SAMPLES = 10_000_000
@@ -96,17 +98,26 @@ class _Geometry:
     Xm: np.ndarray  # [xi_m x]
     a: np.ndarray  # (2, 3) half-wing arms
     p: np.ndarray  # (2, 3) propeller positions
+    Sa: np.ndarray  # [a_1 x] + [a_2 x]
+    Sp_arm: np.ndarray  # [p_1 x] + [p_2 x]
 
 
 def _geometry(p: Mapping[str, float]) -> _Geometry:
+    return _geometry_of(tuple(float(p[k]) for k in PARAMETERS))
+
+
+@functools.lru_cache(maxsize=64)
+def _geometry_of(values: tuple[float, ...]) -> _Geometry:
+    p = dict(zip(PARAMETERS, values))
     phi = phi_model(p)
+    a = np.array([[p[f"a{i}_{c}"] for c in "xyz"] for i in (1, 2)])
+    pp = np.array([[p[f"p{i}_{c}"] for c in "xyz"] for i in (1, 2)])
     return _Geometry(
         rho=p["rho"], S=p["wing_area"], S_wet=p["wing_area"] - p["dry_area"],
         Sp=math.pi * p["prop_radius"] ** 2, m=p["mass"], g=p["g"], kf=p["kf"], km=p["km"],
         Phi_fv=phi.Phi_fv, BPhi_mv=phi.B @ phi.Phi_mv,
         Xf=skew(np.array([0.0, p["xi_f"], 0.0])), Xm=skew(np.array([0.0, p["xi_m"], 0.0])),
-        a=np.array([[p[f"a{i}_{c}"] for c in "xyz"] for i in (1, 2)]),
-        p=np.array([[p[f"p{i}_{c}"] for c in "xyz"] for i in (1, 2)]))
+        a=a, p=pp, Sa=skew(a[0]) + skew(a[1]), Sp_arm=skew(pp[0]) + skew(pp[1]))
 
 
 def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -127,25 +138,24 @@ def equilibrium_forces(theta: np.ndarray, V: np.ndarray, omega: np.ndarray, delt
     th, V, w, d = (x.ravel() for x in (th, V, w, d))
     G = _geometry(params)
     n = th.size
-    v = V[:, None] * np.stack([np.cos(th), np.zeros(n), np.sin(th)], axis=1)
-    speed = np.linalg.norm(v, axis=1)[:, None]
-    b1 = np.array([1.0, 0.0, 0.0])
-    T = params["kf"] * w**2
-    Tb1 = T[:, None] * b1
-    Rf_v = v - d[:, None] * _mv(G.Xf, v)
-    Rm_v = v - d[:, None] * _mv(G.Xm, v)
-    Rf_T = Tb1 - d[:, None] * _mv(G.Xf, Tb1)
-    Rm_T = Tb1 - d[:, None] * _mv(G.Xm, Tb1)
+    c, s = np.cos(th), np.sin(th)
+    z = np.zeros(n)
+    v = V[:, None] * np.stack([c, z, s], axis=1)
+    speed = np.abs(V)[:, None]  # |v| = |V|
+    T = G.kf * w**2
+    Tb1 = np.stack([T, z, z], axis=1)
+    dd = d[:, None]
     k_v = 0.5 * G.rho * (G.S / 2.0) * speed
     k_T = (G.S_wet / 2.0) / (2.0 * G.Sp)
-    F_half = -k_v * _mv(G.Phi_fv, Rf_v) - k_T * _mv(G.Phi_fv, Rf_T)  # same for both halves
-    M_half = -k_v * _mv(G.BPhi_mv, Rm_v) - k_T * _mv(G.BPhi_mv, Rm_T)
-    grav = G.m * G.g * np.stack([-np.sin(th), np.zeros(n), np.cos(th)], axis=1)
+    Rf = k_v * (v - dd * _mv(G.Xf, v)) + k_T * (Tb1 - dd * _mv(G.Xf, Tb1))  # R_f applied, then scaled
+    Rm = k_v * (v - dd * _mv(G.Xm, v)) + k_T * (Tb1 - dd * _mv(G.Xm, Tb1))
+    F_half = -_mv(G.Phi_fv, Rf)  # the same for both half wings (symmetric inputs)
+    M_half = -_mv(G.BPhi_mv, Rm)
+    grav = G.m * G.g * np.stack([-s, z, c], axis=1)
     F = 2.0 * F_half + 2.0 * Tb1 + grav
-    M = 2.0 * M_half
-    for i, sgn in ((0, -1.0), (1, 1.0)):  # omega1 = -omega, omega2 = +omega
-        M = M + np.cross(G.a[i], F_half) + np.cross(G.p[i], Tb1)
-        M = M - (np.sign(sgn * w) * G.km * w**2)[:, None] * b1  # Eq. 94
+    # sum_i a_i x F_half + sum_i p_i x T b1 + N_1 + N_2 (Eq. 94, omega1 = -omega, omega2 = +omega)
+    N = -(np.sign(-w) + np.sign(w)) * G.km * w**2
+    M = 2.0 * M_half + _mv(G.Sa, F_half) + _mv(G.Sp_arm, Tb1) + np.stack([N, z, z], axis=1)
     return F, M
 
 
@@ -161,7 +171,7 @@ def equilibrium_residual(theta: np.ndarray, V: np.ndarray, omega: np.ndarray, de
 
 
 def _is_complete(params: Mapping[str, object]) -> bool:
-    return all(k in params for k in default_parameters())
+    return all(k in params for k in PARAMETERS)
 
 
 # --- the linear system of Eq. 102 ----------------------------------------------------------------
@@ -368,6 +378,42 @@ def _roots(beta: np.ndarray, nu: np.ndarray, eps_s: float) -> tuple[np.ndarray, 
     return x * eps_s, has, no_real, undetermined
 
 
+def _bilinear_residual(M: np.ndarray, b: np.ndarray, V2: np.ndarray, delta: np.ndarray, T: np.ndarray) -> np.ndarray:
+    xi = np.stack([V2, delta * V2, delta * T, T], axis=1)
+    return np.einsum("kij,kj->ki", M, xi) - b
+
+
+def _refine(M: np.ndarray, b: np.ndarray, V2: np.ndarray, delta: np.ndarray, T: np.ndarray,
+            steps: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton refinement of Eq. 102 in the unknowns (V^2, delta, T), a fixed number of batched steps.
+
+    The closed form is exact in exact arithmetic, but near I(Phi) ``M'`` is ill-conditioned and the
+    line of Eq. 109 carries an error along its near-null vector that the coupling of Eq. 104 turns
+    into a residual of order cond(M') * 1e-16.  One Newton step from the closed-form point restores
+    a residual at rounding level of the terms; a step is kept only where it lowers the residual and
+    keeps V^2 >= 0 and T > 0 (so it can never degrade a point or move it to another root).
+    """
+    if V2.size == 0:
+        return V2, delta, T
+    res = _bilinear_residual(M, b, V2, delta, T)
+    norm = np.abs(res).max(axis=1)
+    for _ in range(steps):
+        c1, c2, c3, c4 = (M[:, :, j] for j in range(4))
+        J = np.stack([c1 + delta[:, None] * c2, V2[:, None] * c2 + T[:, None] * c3, delta[:, None] * c3 + c4], axis=2)
+        ok = np.abs(np.linalg.det(J)) > 0.0
+        step = np.zeros_like(res)
+        if ok.any():
+            step[ok] = np.linalg.solve(J[ok], res[ok][:, :, None])[:, :, 0]
+        nV2, nd, nT = V2 - step[:, 0], delta - step[:, 1], T - step[:, 2]
+        nV2 = np.where((nV2 < 0.0) & (nV2 >= -RTOL * (V2 + np.abs(step[:, 0]))), 0.0, nV2)
+        nres = _bilinear_residual(M, b, nV2, nd, nT)
+        nnorm = np.abs(nres).max(axis=1)
+        take = ok & (nnorm < norm) & (nV2 >= 0.0) & (nT > 0.0) & np.isfinite(nnorm)
+        V2, delta, T = np.where(take, nV2, V2), np.where(take, nd, delta), np.where(take, nT, T)
+        res, norm = np.where(take[:, None], nres, res), np.where(take, nnorm, norm)
+    return V2, delta, T
+
+
 def trim(theta: float | np.ndarray, params: Mapping[str, object] | None = None) -> TrimResult:
     """All cruise points at the pitch angle(s) ``theta`` (rad), by Theorem VII.1.
 
@@ -414,11 +460,12 @@ def trim(theta: float | np.ndarray, params: Mapping[str, object] | None = None) 
     e = eps[r, s]
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = xi3[r, s] / e
+    V2, delta, e = _refine(M[idx[r]], b[idx[r]], np.maximum(xi1[r, s], 0.0), delta, e)
     omega = np.sqrt(e / p["kf"])
     within = (omega <= p["omega_max"] * (1.0 + RTOL)) & (np.abs(delta) <= p["delta_max"] * (1.0 + RTOL))
     return TrimResult(
         theta=th, status=status, n_points=n_points, index=idx[r], point_theta=th[idx[r]],
-        airspeed=np.sqrt(np.maximum(xi1[r, s], 0.0)), omega=omega, delta=delta, thrust=e,
+        airspeed=np.sqrt(V2), omega=omega, delta=delta, thrust=e,
         branch=s.astype(np.int8), within_limits=within,
         omega_max=float(p["omega_max"]), delta_max=float(p["delta_max"]))
 
