@@ -27,3 +27,13 @@ def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def artifacts_dir() -> Path:
     ARTIFACTS.mkdir(exist_ok=True)
     return ARTIFACTS
+
+
+@pytest.fixture(scope="session")
+def unpacked(fmu_path: Path):
+    """The built FMU extracted once for the whole session."""
+    from tailsitter_fmu.simulation import unpack
+
+    u = unpack(fmu_path)
+    yield u
+    u.close()

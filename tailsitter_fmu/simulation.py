@@ -1,0 +1,233 @@
+"""Running the FMU through FMPy: one instance (``Instance``), a co-simulation loop (``simulate``),
+and the project's result files (FMPy's CSV layout, the FMU's variable names).
+
+The FMU is only ever driven through FMI calls, as any importer would.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.util import write_csv
+
+from .files import atomic_write
+from .parameters import Params, check
+from .variables import BY_NAME, INPUTS, OUTPUTS, defaults
+
+LogEntry = tuple[int, str, str]  # (status, category, message)
+InputFn = Callable[[float, Mapping[str, float]], Mapping[str, float]]
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+class FMUError(RuntimeError):
+    """An FMI call failed; the message carries the FMU's own log lines."""
+
+
+def make_callbacks(sink: list[LogEntry]) -> fmi2CallbackFunctions:
+    """FMI callbacks whose logger appends (status, category, message) to ``sink``."""
+
+    def logger(env, instance_name, status, category, message):  # noqa: ANN001 - ctypes signature
+        sink.append((int(status), (category or b"").decode(errors="replace"),
+                     (message or b"").decode(errors="replace")))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+    try:  # format the variadic arguments natively (FMPy's proxy)
+        from fmpy.logging import addLoggerProxy
+
+        addLoggerProxy(ctypes.byref(cb))
+    except Exception:  # pragma: no cover - the proxy ships with fmpy on linux64
+        pass
+    return cb
+
+
+@dataclass
+class Unpacked:
+    """An FMU extracted once and reusable by many instances."""
+
+    path: Path
+    directory: str
+    guid: str
+    model_identifier: str
+    vr: dict[str, int]
+    types: dict[str, str]
+
+    def close(self) -> None:
+        shutil.rmtree(self.directory, ignore_errors=True)
+
+
+def unpack(fmu_path: str | Path) -> Unpacked:
+    md = read_model_description(str(fmu_path))
+    directory = extract(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    types = {v.name: v.type for v in md.modelVariables}
+    return Unpacked(Path(fmu_path), directory, md.guid, md.coSimulation.modelIdentifier, vr, types)
+
+
+@dataclass
+class Instance:
+    """One co-simulation instance, initialised with ``params`` (names of the variable table)."""
+
+    fmu: Unpacked
+    params: Mapping[str, float] = field(default_factory=dict)
+    tolerance: float | None = None
+    start_time: float = 0.0
+    name: str = "tailsitter"
+    log: list[LogEntry] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._callbacks = make_callbacks(self.log)
+        self.slave = FMU2Slave(guid=self.fmu.guid, unzipDirectory=self.fmu.directory,
+                               modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
+        self.slave.instantiate(callbacks=self._callbacks)
+        self.time = self.start_time
+        try:
+            self._call(self.slave.setupExperiment, tolerance=self.tolerance, startTime=self.start_time)
+            self._call(self.slave.enterInitializationMode)
+            self.set(**self.params)
+            self._call(self.slave.exitInitializationMode)
+        except BaseException:
+            self.close()
+            raise
+
+    def _call(self, fn: Callable, *args, **kwargs):
+        n = len(self.log)
+        try:
+            return fn(*args, **kwargs)
+        except FMICallException as e:
+            lines = "; ".join(m for _, _, m in self.log[n:]) or "no log message"
+            raise FMUError(f"{e}: {lines}") from None
+
+    def set(self, **values: float) -> None:
+        reals = {k: v for k, v in values.items() if self.fmu.types.get(k) == "Real"}
+        ints = {k: v for k, v in values.items() if self.fmu.types.get(k) == "Integer"}
+        unknown = [k for k in values if k not in self.fmu.vr]
+        if unknown:
+            raise KeyError(f"unknown FMU variable(s): {', '.join(unknown)}")
+        if reals:
+            self._call(self.slave.setReal, [self.fmu.vr[k] for k in reals], [float(v) for v in reals.values()])
+        if ints:
+            self._call(self.slave.setInteger, [self.fmu.vr[k] for k in ints], [int(v) for v in ints.values()])
+
+    def get(self, names: Iterable[str]) -> np.ndarray:
+        names = list(names)
+        return np.array(self._call(self.slave.getReal, [self.fmu.vr[n] for n in names]), dtype=float)
+
+    def get_dict(self, names: Iterable[str]) -> dict[str, float]:
+        names = list(names)
+        return dict(zip(names, self.get(names).tolist()))
+
+    def step(self, h: float) -> None:
+        self._call(self.slave.doStep, self.time, h)
+        self.time += h
+
+    def get_state(self):
+        return self.slave.getFMUstate(), self.time
+
+    def set_state(self, state) -> None:
+        self.slave.setFMUstate(state[0])
+        self.time = state[1]
+
+    def free_state(self, state) -> None:
+        self.slave.freeFMUstate(state[0])
+
+    def close(self) -> None:
+        slave = getattr(self, "slave", None)
+        if slave is None:
+            return
+        try:
+            slave.terminate()
+        except Exception:
+            pass
+        slave.freeInstance()
+        self.slave = None
+
+
+RECORD_DEFAULT: tuple[str, ...] = OUTPUTS + INPUTS
+
+
+def simulate(fmu: str | Path | Unpacked, stop_time: float, step: float = 0.01,
+             params: Mapping[str, float] | None = None, inputs: InputFn | Mapping[str, float] | None = None,
+             record: Iterable[str] = RECORD_DEFAULT, tolerance: float | None = None,
+             progress: bool = False) -> np.ndarray:
+    """Co-simulate from t = 0 to ``stop_time`` at communication step ``step``.
+
+    ``inputs`` is either constant values or ``inputs(t, outputs) -> values`` called before each step
+    with the outputs at ``t`` (a controller outside the FMU).  Returns a structured array with a
+    ``time`` column and the ``record`` columns, at every communication point (including t = 0).
+    """
+    if not (np.isfinite(stop_time) and stop_time > 0):
+        raise ValueError(f"stop_time = {stop_time!r} must be a finite number > 0")
+    if not (np.isfinite(step) and step > 0):
+        raise ValueError(f"step = {step!r} must be a finite number > 0")
+    merged = dict(defaults())
+    merged.update(params or {})
+    check(merged)
+    owns = not isinstance(fmu, Unpacked)
+    unpacked = unpack(fmu) if owns else fmu
+    record = list(record)
+    n = int(round(stop_time / step))
+    if abs(n * step - stop_time) > 1e-9 * max(1.0, stop_time):
+        raise ValueError(f"stop_time = {stop_time} is not a whole number of steps of {step}")
+    out = np.zeros(n + 1, dtype=[("time", float)] + [(r, float) for r in record])
+    inst = Instance(unpacked, params=dict(params or {}), tolerance=tolerance)
+    try:
+        bar = _progress(n) if progress else None
+        observed = [r for r in record if BY_NAME[r].causality == "output"]
+        for k in range(n + 1):
+            t = k * step
+            if callable(inputs):
+                u = inputs(t, inst.get_dict(observed))
+                if u:
+                    inst.set(**u)
+            elif inputs and k == 0:
+                inst.set(**inputs)
+            row = inst.get(record)
+            out[k] = (t, *row)
+            if k < n:
+                inst.time = t
+                inst.step(step)
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+    finally:
+        inst.close()
+        if owns:
+            unpacked.close()
+    return out
+
+
+def _progress(total: int):
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, unit="step", leave=False)
+
+
+def write_result(result: np.ndarray, path: str | Path) -> None:
+    """Write a result in FMPy's CSV layout, atomically."""
+    atomic_write(path, lambda tmp: write_csv(str(tmp), result))
+
+
+def read_result(path: str | Path) -> np.ndarray:
+    """Read a result CSV written by ``write_result`` (or FMPy)."""
+    from fmpy.util import read_csv
+
+    return read_csv(str(path))
