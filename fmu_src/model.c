@@ -384,13 +384,14 @@ void model_outputs(const ModelConst *mc, const ModelInputs *in, const double x[N
     real[VR_p] = x[X_P];
     real[VR_q] = x[X_Q];
     real[VR_r] = x[X_R];
+    /* The state itself (renormalised after every accepted step), so that its norm can be checked. */
+    real[VR_quat_w] = x[X_QW];
+    real[VR_quat_x] = x[X_QX];
+    real[VR_quat_y] = x[X_QY];
+    real[VR_quat_z] = x[X_QZ];
     double n = sqrt(x[X_QW] * x[X_QW] + x[X_QX] * x[X_QX] + x[X_QY] * x[X_QY] + x[X_QZ] * x[X_QZ]);
     if (!(n > 0.0)) n = 1.0;
     const double qw = x[X_QW] / n, qx = x[X_QX] / n, qy = x[X_QY] / n, qz = x[X_QZ] / n;
-    real[VR_quat_w] = qw;
-    real[VR_quat_x] = qx;
-    real[VR_quat_y] = qy;
-    real[VR_quat_z] = qz;
     /* ZYX Euler angles for display; asin argument clamped so that pitch = +-90 deg stays finite. */
     double sp = 2.0 * (qw * qy - qz * qx);
     sp = sp > 1.0 ? 1.0 : (sp < -1.0 ? -1.0 : sp);
