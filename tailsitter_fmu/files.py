@@ -26,6 +26,13 @@ def check_writable(path: str | Path) -> Path:
         raise OutputPathError(f"output directory {str(parent)!r} is not writable")
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputPathError(f"output file {str(p)!r} is not writable")
+    # access() is not the whole truth (read-only mounts, /proc, root squash): try for real.
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=parent)
+    except OSError as e:
+        raise OutputPathError(f"cannot write in {str(parent)!r}: {e.strerror}") from None
+    os.close(fd)
+    os.unlink(probe)
     return p
 
 
