@@ -30,11 +30,12 @@ sys.path.insert(0, str(ROOT))
 
 from tailsitter_fmu import __version__  # noqa: E402
 from tailsitter_fmu.variables import (  # noqa: E402
-    FEEDTHROUGH, INPUTS, INTEGER_VR_BASE, MODEL_IDENTIFIER, MODEL_NAME, N_INTEGER, N_REAL, UNITS, VARIABLES,
+    DEPENDENCIES, DERIVATIVES, FEEDTHROUGH, INPUTS, INTEGER_VR_BASE, MODEL_IDENTIFIER, MODEL_NAME, N_INTEGER, N_REAL,
+    STATES, UNITS, VARIABLES,
 )
 
-SOURCES = ("model.c", "solver.c", "fmi2.c")
-HEADERS = ("model.h", "solver.h")
+SOURCES = ("model.c", "model_cs.c", "solver.c", "fmi2.c")
+HEADERS = ("model.h", "model_eqs.h", "solver.h")
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-fvisibility=hidden"]
 SANITIZE_FLAGS = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
 LOG_CATEGORIES = (
@@ -74,7 +75,8 @@ def model_guid() -> str:
 
 
 def variables_header(guid: str) -> str:
-    caus = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT"}
+    caus = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
+            "local": "CAUSALITY_LOCAL"}
     reals = [v for v in VARIABLES if v.type == "Real"]
     ints = [v for v in VARIABLES if v.type == "Integer"]
     assert [v.vr for v in reals] == list(range(N_REAL))
@@ -83,7 +85,8 @@ def variables_header(guid: str) -> str:
         "#ifndef TAILSITTER_VARIABLES_H", "#define TAILSITTER_VARIABLES_H", "",
         f'#define MODEL_GUID "{guid}"',
         f"#define N_REAL {N_REAL}", f"#define N_INTEGER {N_INTEGER}", f"#define INTEGER_VR_BASE {INTEGER_VR_BASE}",
-        "enum { CAUSALITY_PARAMETER = 0, CAUSALITY_INPUT = 1, CAUSALITY_OUTPUT = 2 };", "",
+        "enum { CAUSALITY_PARAMETER = 0, CAUSALITY_INPUT = 1, CAUSALITY_OUTPUT = 2, CAUSALITY_LOCAL = 3 };",
+        f"#define N_STATES {len(STATES)}", "",
     ]
     lines += [f"#define {v.c_name} {v.vr}" for v in VARIABLES]
     starts = ", ".join(_num(v.start if v.start is not None else 0.0) for v in reals)
@@ -110,9 +113,15 @@ def model_description(guid: str) -> str:
            '    canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0"',
            '    canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false"',
            '    canNotUseMemoryManagementFunctions="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true"',
-           '    providesDirectionalDerivative="false">',
+           '    providesDirectionalDerivative="true">',
            '    <SourceFiles>', *[f'      <File name="{s}"/>' for s in SOURCES], '    </SourceFiles>',
-           '  </CoSimulation>', '  <UnitDefinitions>']
+           '  </CoSimulation>',
+           f'  <ModelExchange modelIdentifier={a(MODEL_IDENTIFIER)} needsExecutionTool="false"',
+           '    completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false"',
+           '    canNotUseMemoryManagementFunctions="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true"',
+           '    providesDirectionalDerivative="true">',
+           '    <SourceFiles>', *[f'      <File name="{s}"/>' for s in SOURCES], '    </SourceFiles>',
+           '  </ModelExchange>', '  <UnitDefinitions>']
     used = {v.unit for v in VARIABLES if v.unit}
     for name, (base, displays) in UNITS.items():
         if name not in used:
@@ -134,12 +143,14 @@ def model_description(guid: str) -> str:
                  f'variability="{v.variability}"']
         if v.causality == "parameter":
             attrs.append('initial="exact"')
-        elif v.causality == "output":
+        elif v.causality in ("output", "local"):
             attrs.append('initial="calculated"')
         attrs.append(f'description={a(v.description)}')
         t = [f'unit={a(v.unit)}'] if v.unit and v.type == "Real" else []
         if v.display_unit:
             t.append(f'displayUnit={a(v.display_unit)}')
+        if v.derivative_of:
+            t.append(f'derivative="{index[v.derivative_of]}"')
         if v.start is not None and v.causality != "output":
             t.append(f'start="{_num(v.start) if v.type == "Real" else int(v.start)}"')
         if v.min is not None:
@@ -153,16 +164,19 @@ def model_description(guid: str) -> str:
     out.append('  </ModelVariables>')
     out.append('  <ModelStructure>')
     out.append('    <Outputs>')
-    for v in VARIABLES:
-        if v.causality != "output":
-            continue
-        deps = FEEDTHROUGH.get(v.name, ())
-        dep_idx = " ".join(str(index[d]) for d in deps)
-        kinds = " ".join("dependent" for _ in deps)
-        out.append(f'      <Unknown index="{index[v.name]}" dependencies="{dep_idx}" dependenciesKind="{kinds}"/>')
+    def unknown(name: str) -> str:
+        deps = sorted(index[d] for d in DEPENDENCIES[name])
+        return (f'      <Unknown index="{index[name]}" dependencies="{" ".join(map(str, deps))}" '
+                f'dependenciesKind="{" ".join("dependent" for _ in deps)}"/>')
+
+    out += [unknown(v.name) for v in VARIABLES if v.causality == "output"]
     out.append('    </Outputs>')
+    out.append('    <Derivatives>')
+    out += [unknown(n) for n in DERIVATIVES]
+    out.append('    </Derivatives>')
     out.append('    <InitialUnknowns>')
-    out += [f'      <Unknown index="{index[v.name]}"/>' for v in VARIABLES if v.causality == "output"]
+    initial = sorted(index[v.name] for v in VARIABLES if v.causality == "output" or v.name in DERIVATIVES)
+    out += [f'      <Unknown index="{i}"/>' for i in initial]
     out.append('    </InitialUnknowns>')
     out.append('  </ModelStructure>')
     out.append('</fmiModelDescription>')
@@ -184,7 +198,8 @@ def documentation() -> str:
 "Global Singularity-Free Aerodynamic Model for Algorithmic Flight Control of Tail Sitters", JGCD 42(2), 2019),
 as an FMI 2.0 Co-Simulation FMU. Default vehicle: the ISAE-SUPAERO MAVion.</p>
 <p>Frames: body b1 nose/thrust axis, b2 right wing, b3 belly; local frame NED; quaternion body-to-NED.
-Propellers: omega1 &lt; 0 (left), omega2 &gt; 0 (right) in normal flight. Elevons: positive delta is
+Propellers: omega1 &lt; 0 (left), omega2 &gt; 0 (right) in normal flight. Interfaces: Co-Simulation and
+Model Exchange (13 continuous states, no events), directional derivatives by complex-step differentiation. Elevons: positive delta is
 trailing edge down (nose-down moment). Solver: adaptive Dormand-Prince 5(4) honouring the tolerance of
 fmi2SetupExperiment (default parameter <code>default_tolerance</code>), or fixed-step RK4 (<code>solver = 1</code>).</p>
 <table><tr><th>name</th><th>vr</th><th>causality</th><th>unit</th><th>default</th><th>description</th></tr>

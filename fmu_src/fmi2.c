@@ -1,10 +1,11 @@
-/* FMI 2.0 Co-Simulation layer over model.c: argument checks, a state machine that rejects illegal
+/* FMI 2.0 Co-Simulation and Model Exchange layer over model.c: argument checks, a state machine that rejects illegal
  * call sequences with a log line, get/set by value reference, the step function and FMU state
  * (serialised as values with a checksum).  No globals; nothing allocated in the step path.
  *
  * Deliberate leniencies (docs/fmi.md): a rejected argument (NaN input, unknown value reference, bad
  * step size, bad parameters at fmi2ExitInitializationMode) returns fmi2Error, logs why and leaves
  * the instance as it was, so that the importer can correct the call or terminate cleanly. */
+#include <complex.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -26,9 +27,13 @@ typedef enum {
     ST_STEP_FAILED = 1 << 3,
     ST_TERMINATED = 1 << 4,
     ST_ERROR = 1 << 5,
+    ST_EVENT_MODE = 1 << 6,      /* Model Exchange */
+    ST_CONT_MODE = 1 << 7,       /* Model Exchange: continuous-time mode */
 } FsmState;
 
-#define ST_ANY (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define ST_ANY (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR | \
+                ST_EVENT_MODE | ST_CONT_MODE)
+#define ST_ME (ST_EVENT_MODE | ST_CONT_MODE)
 #define ST_INITIALIZED (ST_STEP_COMPLETE | ST_STEP_FAILED)
 
 enum { LOG_WARNING = 0, LOG_ERROR = 1, LOG_CALLS = 2, N_LOG_CATEGORIES = 3 };
@@ -47,6 +52,7 @@ typedef struct {
     int log_on[N_LOG_CATEGORIES];
 
     FsmState state;
+    int is_me;           /* instantiated as Model Exchange */
     double real[N_REAL];
     int integer[N_INTEGER];
     double x[NX];
@@ -87,6 +93,8 @@ static const char *state_name(FsmState s) {
         case ST_STEP_FAILED: return "step failed";
         case ST_TERMINATED: return "terminated";
         case ST_ERROR: return "error";
+        case ST_EVENT_MODE: return "event mode";
+        case ST_CONT_MODE: return "continuous-time mode";
     }
     return "unknown";
 }
@@ -146,15 +154,11 @@ static void gather_inputs(Instance *c) {
     c->in.wind[2] = c->real[VR_wind_d];
 }
 
+static void prepare_eval(Instance *c);
+
 static void update_outputs(Instance *c) {
     if (c->outputs_valid) return;
-    if (c->state & (ST_INSTANTIATED | ST_INIT_MODE)) {
-        /* Before the end of initialisation the state follows the initial-state parameters. */
-        model_initial_state(c->real, c->x);
-        model_setup(&c->mc, c->real);
-        c->const_valid = 0;
-    }
-    gather_inputs(c);
+    prepare_eval(c);
     model_outputs(&c->mc, &c->in, c->x, c->real);
     c->outputs_valid = 1;
 }
@@ -166,7 +170,7 @@ typedef struct {
 
 static void rhs_cb(void *ctx, const double *x, double *dx) {
     const RhsCtx *r = (const RhsCtx *)ctx;
-    model_rhs(r->mc, r->in, x, dx, NULL);
+    model_rhs(r->mc, r->in, x, dx);
 }
 
 static int bad_vr_args(Instance *c, const char *fn, const fmi2ValueReference vr[], size_t nvr, const void *value) {
@@ -224,10 +228,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (logger) logger(env, name, fmi2Error, "logStatusError", "%s", "fmi2Instantiate: instanceName is NULL or empty");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
         if (logger)
             logger(env, name, fmi2Error, "logStatusError", "%s",
-                   "fmi2Instantiate: this FMU supports Co-Simulation only (fmuType must be fmi2CoSimulation)");
+                   "fmi2Instantiate: fmuType must be fmi2ModelExchange or fmi2CoSimulation");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
@@ -263,6 +267,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->log_on[LOG_CALLS] = 0;
     (void)loggingOn; /* warnings and errors are always on; logCalls via fmi2SetDebugLogging */
     c->state = ST_INSTANTIATED;
+    c->is_me = fmuType == fmi2ModelExchange;
     reset_values(c);
     return c;
 }
@@ -325,13 +330,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     model_initial_state(c->real, c->x);
     memset(&c->work, 0, sizeof c->work);
     c->time = c->start_time;
-    c->state = ST_STEP_COMPLETE;
+    c->state = c->is_me ? ST_EVENT_MODE : ST_STEP_COMPLETE;
     c->outputs_valid = 0;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
-    Instance *c = check_call(comp, "fmi2Terminate", ST_INIT_MODE | ST_INITIALIZED | ST_ERROR);
+    Instance *c = check_call(comp, "fmi2Terminate", ST_INIT_MODE | ST_INITIALIZED | ST_ME | ST_ERROR);
     if (!c) return fmi2Error;
     c->state = ST_TERMINATED;
     return fmi2OK;
@@ -347,8 +352,8 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 
 /* ---- get / set ----------------------------------------------------------------------------- */
 
-#define ST_GET (ST_INIT_MODE | ST_INITIALIZED | ST_TERMINATED | ST_ERROR)
-#define ST_SET (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE)
+#define ST_GET (ST_INIT_MODE | ST_INITIALIZED | ST_ME | ST_TERMINATED | ST_ERROR)
+#define ST_SET (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_ME)
 
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     Instance *c = check_call(comp, "fmi2GetReal", ST_GET);
@@ -409,8 +414,9 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
             return fmi2Error;
         }
         const int caus = REAL_CAUSALITY[vr[i]];
-        if (caus == CAUSALITY_OUTPUT) {
-            LOG_ERROR_MSG(c, "fmi2SetReal: %s is an output and cannot be set", REAL_NAMES[vr[i]]);
+        if (caus == CAUSALITY_OUTPUT || caus == CAUSALITY_LOCAL) {
+            LOG_ERROR_MSG(c, "fmi2SetReal: %s is %s and cannot be set", REAL_NAMES[vr[i]],
+                          caus == CAUSALITY_OUTPUT ? "an output" : "a calculated variable");
             return fmi2Error;
         }
         if (caus == CAUSALITY_PARAMETER && !(c->state & (ST_INSTANTIATED | ST_INIT_MODE))) {
@@ -521,7 +527,7 @@ static void restore_from(Instance *c, const SavedState *s) {
     c->outputs_valid = 0;
 }
 
-#define ST_STATE_OPS (ST_INSTANTIATED | ST_INIT_MODE | ST_INITIALIZED | ST_TERMINATED | ST_ERROR)
+#define ST_STATE_OPS (ST_INSTANTIATED | ST_INIT_MODE | ST_INITIALIZED | ST_ME | ST_TERMINATED | ST_ERROR)
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Instance *c = check_call(comp, "fmi2GetFMUstate", ST_STATE_OPS);
@@ -547,6 +553,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     const SavedState *s = (const SavedState *)FMUstate;
     if (!s || s->magic != SAVED_MAGIC) {
         LOG_ERROR_MSG(c, "fmi2SetFMUstate: FMUstate is NULL or not a state of this FMU");
+        return fmi2Error;
+    }
+    if ((c->is_me && (s->state & ST_INITIALIZED)) || (!c->is_me && (s->state & ST_ME))) {
+        LOG_ERROR_MSG(c, "fmi2SetFMUstate: a %s state cannot be set in a %s instance",
+                      c->is_me ? "Co-Simulation" : "Model Exchange", c->is_me ? "Model Exchange" : "Co-Simulation");
         return fmi2Error;
     }
     restore_from(c, s);
@@ -734,14 +745,190 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     return fmi2OK;
 }
 
+static const int STATE_VR[NX] = {VR_pos_n, VR_pos_e, VR_pos_d, VR_u, VR_v, VR_w, VR_p, VR_q, VR_r,
+                                 VR_quat_w, VR_quat_x, VR_quat_y, VR_quat_z};
+static const int INPUT_VR[N_MODEL_INPUTS] = {VR_omega1, VR_omega2, VR_delta1, VR_delta2, VR_wind_n, VR_wind_e,
+                                             VR_wind_d};
+
+/* Brings x, mc and the saturated inputs up to date (before the end of initialisation the state
+ * follows the initial-state parameters). */
+static void prepare_eval(Instance *c) {
+    if (c->state & (ST_INSTANTIATED | ST_INIT_MODE)) {
+        model_initial_state(c->real, c->x);
+        model_setup(&c->mc, c->real);
+        c->const_valid = 0;
+    } else if (!c->const_valid) {
+        model_setup(&c->mc, c->real);
+        c->const_valid = 1;
+    }
+    gather_inputs(c);
+}
+
+/* J dv by complex-step differentiation of the same equations (model_eqs.h): exact to round-off.
+ * Knowns: continuous states (by their state variables) and inputs; unknowns: outputs and state
+ * derivatives.  A saturated input has zero derivative. */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    Instance *c = check_call(comp, "fmi2GetDirectionalDerivative", ST_ANY);
+    Instance *c = check_call(comp, "fmi2GetDirectionalDerivative",
+                             ST_INIT_MODE | ST_INITIALIZED | ST_ME | ST_TERMINATED | ST_ERROR);
     if (!c) return fmi2Error;
-    LOG_ERROR_MSG(c, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative=false)");
-    return fmi2Error;
+    if ((nUnknown && (!vUnknown_ref || !dvUnknown)) || (nKnown && (!vKnown_ref || !dvKnown))) {
+        LOG_ERROR_MSG(c, "fmi2GetDirectionalDerivative: a reference or value array is NULL");
+        return fmi2Error;
+    }
+    double scale = 0.0;
+    for (size_t k = 0; k < nKnown; k++) {
+        if (!isfinite(dvKnown[k])) {
+            LOG_ERROR_MSG(c, "fmi2GetDirectionalDerivative: dvKnown[%zu] = %g is not finite", k, dvKnown[k]);
+            return fmi2Error;
+        }
+        scale = fmax(scale, fabs(dvKnown[k]));
+    }
+    for (size_t k = 0; k < nUnknown; k++) {
+        if (vUnknown_ref[k] >= N_REAL || (REAL_CAUSALITY[vUnknown_ref[k]] != CAUSALITY_OUTPUT &&
+                                         REAL_CAUSALITY[vUnknown_ref[k]] != CAUSALITY_LOCAL)) {
+            LOG_ERROR_MSG(c, "fmi2GetDirectionalDerivative: unknown %u is not an output or a state derivative",
+                          (unsigned)vUnknown_ref[k]);
+            return fmi2Error;
+        }
+    }
+    prepare_eval(c);
+    double u[N_MODEL_INPUTS];
+    model_pack_inputs(&c->in, u);
+    double complex xc[NX], uc[N_MODEL_INPUTS], dxc[NX], outc[N_REAL];
+    for (int i = 0; i < NX; i++) xc[i] = c->x[i];
+    for (int i = 0; i < N_MODEL_INPUTS; i++) uc[i] = u[i];
+    const double h = 1e-30;   /* complex step: no subtraction, so any tiny step is exact */
+    for (size_t k = 0; k < nKnown; k++) {
+        const fmi2ValueReference vr = vKnown_ref[k];
+        const double d = scale > 0.0 ? h * dvKnown[k] / scale : 0.0;
+        int found = 0;
+        for (int i = 0; i < NX && !found; i++)
+            if ((fmi2ValueReference)STATE_VR[i] == vr) { xc[i] += I * d; found = 1; }
+        for (int i = 0; i < N_MODEL_INPUTS && !found; i++)
+            if ((fmi2ValueReference)INPUT_VR[i] == vr) {
+                if (u[i] == c->real[vr]) uc[i] += I * d;   /* not saturated */
+                found = 1;
+            }
+        if (!found) {
+            LOG_ERROR_MSG(c, "fmi2GetDirectionalDerivative: known %u is not a continuous state or an input",
+                          (unsigned)vr);
+            return fmi2Error;
+        }
+    }
+    for (int i = 0; i < N_REAL; i++) outc[i] = 0.0;
+    model_eval_cs(&c->mc, uc, xc, dxc, outc);
+    for (size_t k = 0; k < nUnknown; k++)
+        dvUnknown[k] = scale > 0.0 ? cimag(outc[vUnknown_ref[k]]) / h * scale : 0.0;
+    return fmi2OK;
+}
+
+/* ---- model exchange ------------------------------------------------------------------------ */
+
+fmi2Status fmi2EnterEventMode(fmi2Component comp) {
+    Instance *c = check_call(comp, "fmi2EnterEventMode", ST_EVENT_MODE | ST_CONT_MODE);
+    if (!c) return fmi2Error;
+    c->state = ST_EVENT_MODE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
+    Instance *c = check_call(comp, "fmi2NewDiscreteStates", ST_EVENT_MODE);
+    if (!c) return fmi2Error;
+    if (!info) { LOG_ERROR_MSG(c, "fmi2NewDiscreteStates: fmi2EventInfo is NULL"); return fmi2Error; }
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
+    Instance *c = check_call(comp, "fmi2EnterContinuousTimeMode", ST_EVENT_MODE);
+    if (!c) return fmi2Error;
+    c->state = ST_CONT_MODE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    Instance *c = check_call(comp, "fmi2CompletedIntegratorStep", ST_CONT_MODE);
+    if (!c) return fmi2Error;
+    if (!enterEventMode || !terminateSimulation) {
+        LOG_ERROR_MSG(c, "fmi2CompletedIntegratorStep: enterEventMode or terminateSimulation is NULL");
+        return fmi2Error;
+    }
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
+    Instance *c = check_call(comp, "fmi2SetTime", ST_INSTANTIATED | ST_INIT_MODE | ST_ME);
+    if (!c) return fmi2Error;
+    if (!c->is_me) { LOG_ERROR_MSG(c, "fmi2SetTime: only for Model Exchange instances"); return fmi2Error; }
+    if (!isfinite(time)) { LOG_ERROR_MSG(c, "fmi2SetTime: time = %g is not finite", time); return fmi2Error; }
+    c->time = time;
+    return fmi2OK;
+}
+
+static int check_nx(Instance *c, const char *fn, const void *p, size_t nx) {
+    if (!c->is_me) { LOG_ERROR_MSG(c, "%s: only for Model Exchange instances", fn); return 1; }
+    if (!p && nx) { LOG_ERROR_MSG(c, "%s: array is NULL", fn); return 1; }
+    if (nx != NX) { LOG_ERROR_MSG(c, "%s: nx = %zu but the model has %d continuous states", fn, nx, NX); return 1; }
+    return 0;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
+    Instance *c = check_call(comp, "fmi2SetContinuousStates", ST_ME);
+    if (!c || check_nx(c, "fmi2SetContinuousStates", x, nx)) return fmi2Error;
+    for (size_t i = 0; i < nx; i++)
+        if (!isfinite(x[i])) {
+            LOG_ERROR_MSG(c, "fmi2SetContinuousStates: x[%zu] (%s) = %g rejected: not finite", i,
+                          REAL_NAMES[STATE_VR[i]], x[i]);
+            return fmi2Error;
+        }
+    memcpy(c->x, x, sizeof c->x);
+    c->outputs_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
+    Instance *c = check_call(comp, "fmi2GetContinuousStates", ST_INIT_MODE | ST_ME | ST_TERMINATED | ST_ERROR);
+    if (!c || check_nx(c, "fmi2GetContinuousStates", x, nx)) return fmi2Error;
+    if (c->state & ST_INIT_MODE) model_initial_state(c->real, c->x);
+    memcpy(x, c->x, sizeof c->x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
+    Instance *c = check_call(comp, "fmi2GetDerivatives", ST_INIT_MODE | ST_ME | ST_TERMINATED | ST_ERROR);
+    if (!c || check_nx(c, "fmi2GetDerivatives", derivatives, nx)) return fmi2Error;
+    prepare_eval(c);
+    model_rhs(&c->mc, &c->in, c->x, derivatives);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[], size_t nx) {
+    Instance *c = check_call(comp, "fmi2GetNominalsOfContinuousStates", ST_ANY);
+    if (!c || check_nx(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) return fmi2Error;
+    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[], size_t ni) {
+    Instance *c = check_call(comp, "fmi2GetEventIndicators", ST_INIT_MODE | ST_ME | ST_TERMINATED | ST_ERROR);
+    if (!c) return fmi2Error;
+    (void)eventIndicators;
+    if (ni != 0) {
+        LOG_ERROR_MSG(c, "fmi2GetEventIndicators: ni = %zu but the model has no event indicators", ni);
+        return fmi2Error;
+    }
+    return fmi2OK;
 }
 
 /* ---- co-simulation ------------------------------------------------------------------------- */

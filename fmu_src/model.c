@@ -10,17 +10,6 @@
 
 /* ---- small linear algebra ------------------------------------------------------------------ */
 
-static void cross(const double a[3], const double b[3], double out[3]) {
-    double o0 = a[1] * b[2] - a[2] * b[1];
-    double o1 = a[2] * b[0] - a[0] * b[2];
-    double o2 = a[0] * b[1] - a[1] * b[0];
-    out[0] = o0; out[1] = o1; out[2] = o2;
-}
-
-static void matvec(const M3 *A, const double x[3], double out[3]) {
-    for (int i = 0; i < 3; i++) out[i] = A->a[i][0] * x[0] + A->a[i][1] * x[1] + A->a[i][2] * x[2];
-}
-
 static void matmul(const M3 *A, const M3 *B, M3 *out) {
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
@@ -33,12 +22,6 @@ static void skew(const double v[3], M3 *S) { /* Eq. 3 */
     S->a[2][0] = -v[1]; S->a[2][1] = v[0];  S->a[2][2] = 0.0;
 }
 
-static double dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-
-/* R x (body -> NED) and R^T x (NED -> body); R is row-major. */
-static void rot_t(const M3 *R, const double x[3], double out[3]) {
-    for (int i = 0; i < 3; i++) out[i] = R->a[0][i] * x[0] + R->a[1][i] * x[1] + R->a[2][i] * x[2];
-}
 
 /* Smallest eigenvalue of a symmetric n x n matrix (n <= 6) by cyclic Jacobi rotations. */
 static double min_eigenvalue(const double *Ain, int n) {
@@ -251,164 +234,40 @@ void model_normalize(double x[NX]) {
     x[X_QW] /= n; x[X_QX] /= n; x[X_QY] /= n; x[X_QZ] /= n;
 }
 
-static void quat_to_dcm(const double x[NX], M3 *Rm) {
-    double (*R)[3] = Rm->a;
-    double w = x[X_QW], a = x[X_QX], b = x[X_QY], c = x[X_QZ];
-    double n2 = w * w + a * a + b * b + c * c;
-    double s = n2 > 0.0 ? 2.0 / n2 : 0.0;   /* normalised rotation even if |q| drifts within a step */
-    R[0][0] = 1.0 - s * (b * b + c * c); R[0][1] = s * (a * b - w * c);       R[0][2] = s * (a * c + w * b);
-    R[1][0] = s * (a * b + w * c);       R[1][1] = 1.0 - s * (a * a + c * c); R[1][2] = s * (b * c - w * a);
-    R[2][0] = s * (a * c - w * b);       R[2][1] = s * (b * c + w * a);       R[2][2] = 1.0 - s * (a * a + b * b);
+/* ---- the equations of motion, for real numbers ------------------------------------------- */
+
+#define MT double
+#define MT_FN(name) name##_r
+#define MT_RE(x) (x)
+#define MT_SQRT sqrt
+#define MT_ABS fabs
+#define MT_ATAN2 atan2
+#define MT_ASIN asin
+#include "model_eqs.h"
+
+void model_eval(const ModelConst *mc, const double u[N_MODEL_INPUTS], const double x[NX], double dx[NX],
+                double *out) {
+    model_eval_r(mc, u, x, dx, out);
 }
 
-/* ---- the right-hand side ------------------------------------------------------------------ */
+void model_pack_inputs(const ModelInputs *in, double u[N_MODEL_INPUTS]) {
+    u[0] = in->omega[0];
+    u[1] = in->omega[1];
+    u[2] = in->delta[0];
+    u[3] = in->delta[1];
+    u[4] = in->wind[0];
+    u[5] = in->wind[1];
+    u[6] = in->wind[2];
+}
 
-void model_rhs(const ModelConst *mc, const ModelInputs *in, const double x[NX], double dx[NX],
-               ModelWrench *wrench) {
-    M3 R;
-    quat_to_dcm(x, &R);
-    const double vb[3] = {x[X_U], x[X_V], x[X_W]};
-    const double om[3] = {x[X_P], x[X_Q], x[X_R]};
-
-    /* Air-relative velocity: the aerodynamics see v_inf = v_b - D wind (uniform wind). */
-    double wind_b[3];
-    rot_t(&R, in->wind, wind_b);
-    const double va[3] = {vb[0] - wind_b[0], vb[1] - wind_b[1], vb[2] - wind_b[2]};
-    /* Eq. 18: a uniform wind has no vorticity, so the freestream angular velocity is the body rate. */
-    const double Bw[3] = {mc->Bd[0] * om[0], mc->Bd[1] * om[1], mc->Bd[2] * om[2]};
-    /* Eq. 17: phi norm with the rotational part taken as |B w| (a speed) so that phi is dimensionless. */
-    const double eta = sqrt(dot3(va, va) + mc->phi * dot3(Bw, Bw));
-
-    double F[3] = {0.0, 0.0, 0.0}, M[3] = {0.0, 0.0, 0.0};
-    double thrust[2];
-    for (int i = 0; i < 2; i++) {
-        const double w = in->omega[i];
-        const double T = mc->kf * w * w;                  /* Eq. 93 */
-        thrust[i] = T;
-        const double Tv[3] = {T, 0.0, 0.0};
-
-        /* Elevon as variable camber, Eq. 95 (force rows) and its moment twin (moment rows). */
-        M3 Rf, Rm;
-        for (int r = 0; r < 3; r++)
-            for (int c = 0; c < 3; c++) {
-                Rf.a[r][c] = (r == c ? 1.0 : 0.0) - in->delta[i] * mc->Xf.a[r][c];
-                Rm.a[r][c] = (r == c ? 1.0 : 0.0) - in->delta[i] * mc->Xm.a[r][c];
-            }
-        double vf[3], wf[3], vm[3], wm[3], Tf[3], Tm[3];
-        matvec(&Rf, va, vf);
-        matvec(&Rf, Bw, wf);
-        matvec(&Rm, va, vm);
-        matvec(&Rm, Bw, wm);
-        matvec(&Rf, Tv, Tf);
-        matvec(&Rm, Tv, Tm);
-
-        /* Half-wing wrench: freestream part, Eq. 14 with Phi of Eq. 20 on half the area, plus the
-         * propwash part of the wet area, Eq. 79: F = -(S_wet/2)/(2 Sp) Phi_fv T (Eqs. 97-98). */
-        double a1[3], a2[3], b1[3], b2[3], pw[3], pwm[3];
-        matvec(&mc->Phi_fv, vf, a1);
-        matvec(&mc->Phi_fw, wf, a2);
-        matvec(&mc->Phi_mv, vm, b1);
-        matvec(&mc->Phi_mw, wm, b2);
-        matvec(&mc->Phi_fv, Tf, pw);
-        matvec(&mc->Phi_mv, Tm, pwm);
-        const double qf = -0.5 * mc->rho * mc->half_area * eta;
-        double Fi[3], Mi[3];
-        for (int k = 0; k < 3; k++) {
-            Fi[k] = qf * (a1[k] + a2[k]) - mc->wash[i] * pw[k];
-            Mi[k] = mc->Bd[k] * (qf * (b1[k] + b2[k]) - mc->wash[i] * pwm[k]);
-        }
-        double aF[3];
-        cross(mc->arm[i], Fi, aF);                        /* [a_i x] A_i, Eqs. 89, 98 */
-
-        /* Propeller: [p_i x] T_i (Eq. 89), reaction torque (Eq. 94), gyroscopic torque (Eq. 88). */
-        double pT[3];
-        cross(mc->prop_pos[i], Tv, pT);
-        const double N = -mc->km * w * fabs(w);           /* -sign(w) km w^2 */
-        const double gy = -(om[0] + w) * mc->Jp_diff;
-        F[0] += T + Fi[0];
-        F[1] += Fi[1];
-        F[2] += Fi[2];
-        M[0] += Mi[0] + aF[0] + pT[0] + N;
-        M[1] += Mi[1] + aF[1] + pT[1] + gy * om[2];
-        M[2] += Mi[2] + aF[2] + pT[2] - gy * om[1];
-    }
-
-    /* Eq. 99: translational and rotational dynamics in body axes. */
-    double gb[3];
-    const double gl[3] = {0.0, 0.0, mc->g};
-    rot_t(&R, gl, gb);
-    double wxv[3], Jw[3], wxJw[3], rhs[3], wdot[3];
-    cross(om, vb, wxv);
-    for (int k = 0; k < 3; k++) dx[X_U + k] = F[k] / mc->m + gb[k] - wxv[k];
-    matvec(&mc->J, om, Jw);
-    cross(om, Jw, wxJw);
-    for (int k = 0; k < 3; k++) rhs[k] = M[k] - wxJw[k];
-    matvec(&mc->Jinv, rhs, wdot);
-    for (int k = 0; k < 3; k++) dx[X_P + k] = wdot[k];
-
-    /* Eq. 92: NED position. */
-    double vn[3];
-    matvec(&R, vb, vn);
-    for (int k = 0; k < 3; k++) dx[X_PN + k] = vn[k];
-
-    /* Eq. 90: quaternion kinematics, q' = 1/2 q (x) (0, w). */
-    const double qw = x[X_QW], qx = x[X_QX], qy = x[X_QY], qz = x[X_QZ];
-    dx[X_QW] = 0.5 * (-qx * om[0] - qy * om[1] - qz * om[2]);
-    dx[X_QX] = 0.5 * (qw * om[0] + qy * om[2] - qz * om[1]);
-    dx[X_QY] = 0.5 * (qw * om[1] + qz * om[0] - qx * om[2]);
-    dx[X_QZ] = 0.5 * (qw * om[2] + qx * om[1] - qy * om[0]);
-
-    if (wrench) {
-        memcpy(wrench->F, F, sizeof F);
-        memcpy(wrench->M, M, sizeof M);
-        wrench->thrust[0] = thrust[0];
-        wrench->thrust[1] = thrust[1];
-        memcpy(wrench->v_air, va, sizeof va);
-        wrench->R = R;
-    }
+void model_rhs(const ModelConst *mc, const ModelInputs *in, const double x[NX], double dx[NX]) {
+    double u[N_MODEL_INPUTS];
+    model_pack_inputs(in, u);
+    model_eval_r(mc, u, x, dx, NULL);
 }
 
 void model_outputs(const ModelConst *mc, const ModelInputs *in, const double x[NX], double *real) {
-    double dx[NX];
-    ModelWrench wr;
-    model_rhs(mc, in, x, dx, &wr);
-    real[VR_pos_n] = x[X_PN];
-    real[VR_pos_e] = x[X_PE];
-    real[VR_pos_d] = x[X_PD];
-    real[VR_vel_n] = dx[X_PN];
-    real[VR_vel_e] = dx[X_PE];
-    real[VR_vel_d] = dx[X_PD];
-    real[VR_u] = x[X_U];
-    real[VR_v] = x[X_V];
-    real[VR_w] = x[X_W];
-    real[VR_p] = x[X_P];
-    real[VR_q] = x[X_Q];
-    real[VR_r] = x[X_R];
-    /* The state itself (renormalised after every accepted step), so that its norm can be checked. */
-    real[VR_quat_w] = x[X_QW];
-    real[VR_quat_x] = x[X_QX];
-    real[VR_quat_y] = x[X_QY];
-    real[VR_quat_z] = x[X_QZ];
-    double n = sqrt(x[X_QW] * x[X_QW] + x[X_QX] * x[X_QX] + x[X_QY] * x[X_QY] + x[X_QZ] * x[X_QZ]);
-    if (!(n > 0.0)) n = 1.0;
-    const double qw = x[X_QW] / n, qx = x[X_QX] / n, qy = x[X_QY] / n, qz = x[X_QZ] / n;
-    /* ZYX Euler angles for display; asin argument clamped so that pitch = +-90 deg stays finite. */
-    double sp = 2.0 * (qw * qy - qz * qx);
-    sp = sp > 1.0 ? 1.0 : (sp < -1.0 ? -1.0 : sp);
-    real[VR_roll] = atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy));
-    real[VR_pitch] = asin(sp);
-    real[VR_yaw] = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
-    const double *va = wr.v_air;
-    real[VR_airspeed] = sqrt(dot3(va, va));
-    /* Display only: atan2(0, 0) = 0 keeps them finite at zero airspeed. */
-    real[VR_alpha] = atan2(va[2], va[0]);
-    real[VR_beta] = atan2(va[1], sqrt(va[0] * va[0] + va[2] * va[2]));
-    real[VR_thrust1] = wr.thrust[0];
-    real[VR_thrust2] = wr.thrust[1];
-    real[VR_F_x] = wr.F[0];
-    real[VR_F_y] = wr.F[1];
-    real[VR_F_z] = wr.F[2];
-    real[VR_M_x] = wr.M[0];
-    real[VR_M_y] = wr.M[1];
-    real[VR_M_z] = wr.M[2];
+    double u[N_MODEL_INPUTS], dx[NX];
+    model_pack_inputs(in, u);
+    model_eval_r(mc, u, x, dx, real);
 }

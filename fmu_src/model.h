@@ -44,14 +44,8 @@ typedef struct {
     double wind[3];    /* NED wind, m/s */
 } ModelInputs;
 
-/* Wrench and derived quantities of one right-hand-side evaluation. */
-typedef struct {
-    double F[3];       /* aerodynamic + propulsive force, body axes (no gravity) */
-    double M[3];       /* total moment about the CG, body axes */
-    double thrust[2];
-    double v_air[3];   /* air-relative velocity, body axes */
-    M3 R;              /* body -> NED rotation of the normalised quaternion */
-} ModelWrench;
+#define N_MODEL_INPUTS 7        /* omega1, omega2, delta1, delta2, wind_n, wind_e, wind_d */
+#define QUAT_RESTORE_RATE 1.0   /* 1/s, the restoring term of the quaternion kinematics (model_eqs.h) */
 
 /* Returns 0 if the parameters are acceptable; otherwise writes a message naming the parameter and
  * its value into msg and returns non-zero. */
@@ -61,11 +55,22 @@ void model_setup(ModelConst *mc, const double *real);
 
 void model_initial_state(const double *real, double x[NX]);
 
-/* dx = f(x, u, wind); wrench may be NULL. */
-void model_rhs(const ModelConst *mc, const ModelInputs *in, const double x[NX], double dx[NX],
-               ModelWrench *wrench);
+/* The equations (model_eqs.h) for real numbers: dx = f(x, u); out, if not NULL, receives every output
+ * and derivative variable at its value reference. */
+void model_eval(const ModelConst *mc, const double u[N_MODEL_INPUTS], const double x[NX], double dx[NX],
+                double *out);
 
-/* Writes every output variable of the variable table into real[]. */
+/* The same equations for complex numbers (complex-step differentiation, model_cs.c). */
+#include <complex.h>
+void model_eval_cs(const ModelConst *mc, const double complex u[N_MODEL_INPUTS], const double complex x[NX],
+                   double complex dx[NX], double complex *out);
+
+void model_pack_inputs(const ModelInputs *in, double u[N_MODEL_INPUTS]);
+
+/* dx = f(x, u, wind). */
+void model_rhs(const ModelConst *mc, const ModelInputs *in, const double x[NX], double dx[NX]);
+
+/* Writes every output and derivative variable of the variable table into real[]. */
 void model_outputs(const ModelConst *mc, const ModelInputs *in, const double x[NX], double *real);
 
 /* Rescales the quaternion part of x to unit norm (Eq. 4); a zero quaternion becomes identity. */

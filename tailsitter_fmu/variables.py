@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-Causality = Literal["input", "output", "parameter"]
+Causality = Literal["input", "output", "parameter", "local"]
 VarType = Literal["Real", "Integer"]
 
 
@@ -32,6 +32,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     group: str = ""
+    derivative_of: str | None = None
 
     @property
     def variability(self) -> str:
@@ -39,7 +40,7 @@ class Variable:
 
     @property
     def c_name(self) -> str:
-        return "VR_" + self.name
+        return "VR_" + self.name.replace("der(", "der_").replace(")", "")
 
 
 # --- unit definitions: name -> (base-unit exponents, display units {name: factor}) -------------
@@ -60,6 +61,8 @@ UNITS: dict[str, tuple[dict[str, int], dict[str, float]]] = {
     "N.s2/rad2": ({"kg": 1, "m": 1, "rad": -2}, {}),
     "N.m.s2/rad2": ({"kg": 1, "m": 2, "rad": -2}, {}),
     "s": ({"s": 1}, {"ms": 1000.0}),
+    "rad/s2": ({"rad": 1, "s": -2}, {}),
+    "1/s": ({"s": -1}, {}),
     "1": ({}, {}),
 }
 
@@ -68,8 +71,8 @@ _rows: list[tuple] = []
 
 def _add(name: str, causality: Causality, description: str, unit: str = "", start: float | None = None,
          display_unit: str = "", vtype: VarType = "Real", vmin: float | None = None,
-         vmax: float | None = None, group: str = "") -> None:
-    _rows.append((name, vtype, causality, description, unit, display_unit, start, vmin, vmax, group))
+         vmax: float | None = None, group: str = "", derivative_of: str | None = None) -> None:
+    _rows.append((name, vtype, causality, description, unit, display_unit, start, vmin, vmax, group, derivative_of))
 
 
 # Inputs ----------------------------------------------------------------------------------------
@@ -160,6 +163,19 @@ _add("max_step", "parameter", "Largest internal step of the adaptive solver", "s
 _add("fixed_step", "parameter", "Internal step of the fixed-step RK4 solver (each communication step is split into equal substeps no longer than this)", "s", 0.001, "ms", vmin=0.0, group="solver")
 _add("solver", "parameter", "Integrator: 0 = adaptive Dormand-Prince 5(4), 1 = fixed-step classical RK4", vtype="Integer", start=0, vmin=0, vmax=1, group="solver")
 
+# Continuous states (Model Exchange) and their derivatives --------------------------------------
+STATES: tuple[str, ...] = ("pos_n", "pos_e", "pos_d", "u", "v", "w", "p", "q", "r",
+                           "quat_w", "quat_x", "quat_y", "quat_z")
+_DER_UNITS = {"pos_n": "m/s", "pos_e": "m/s", "pos_d": "m/s", "u": "m/s2", "v": "m/s2", "w": "m/s2",
+              "p": "rad/s2", "q": "rad/s2", "r": "rad/s2", "quat_w": "1/s", "quat_x": "1/s", "quat_y": "1/s",
+              "quat_z": "1/s"}
+_DER_EQ = {"pos_n": "Eq. 92", "u": "Eq. 99", "p": "Eq. 99", "quat_w": "Eq. 90"}
+for _s in STATES:
+    _eq = _DER_EQ.get(_s, _DER_EQ.get({"pos_e": "pos_n", "pos_d": "pos_n", "v": "u", "w": "u", "q": "p",
+                                        "r": "p"}.get(_s, "quat_w")))
+    _add(f"der({_s})", "local", f"Time derivative of {_s} ({_eq})", _DER_UNITS[_s], group="derivative",
+         derivative_of=_s)
+
 INTEGER_VR_BASE = 1000
 
 
@@ -167,14 +183,14 @@ def _build() -> tuple[Variable, ...]:
     out: list[Variable] = []
     n_real = 0
     n_int = 0
-    for name, vtype, caus, desc, unit, dunit, start, vmin, vmax, group in _rows:
+    for name, vtype, caus, desc, unit, dunit, start, vmin, vmax, group, der in _rows:
         if vtype == "Real":
             vr = n_real
             n_real += 1
         else:
             vr = INTEGER_VR_BASE + n_int
             n_int += 1
-        out.append(Variable(name, vr, vtype, caus, desc, unit, dunit, start, vmin, vmax, group))
+        out.append(Variable(name, vr, vtype, caus, desc, unit, dunit, start, vmin, vmax, group, der))
     names = [v.name for v in out]
     if len(set(names)) != len(names):
         raise RuntimeError("duplicate variable name in the variable table")
@@ -198,15 +214,30 @@ N_INTEGER: int = sum(1 for v in VARIABLES if v.type == "Integer")
 
 MODEL_NAME = "TailSitter"
 MODEL_IDENTIFIER = "TailSitter"
-# Outputs that depend directly (algebraically) on the inputs at the same instant.
-FEEDTHROUGH: dict[str, tuple[str, ...]] = {
-    "airspeed": ("wind_n", "wind_e", "wind_d"),
-    "alpha": ("wind_n", "wind_e", "wind_d"),
-    "beta": ("wind_n", "wind_e", "wind_d"),
+DERIVATIVES: tuple[str, ...] = tuple(f"der({s})" for s in STATES)
+
+# Structure of the equations: which states and inputs each output and derivative depends on
+# (ModelStructure of modelDescription.xml; checked against the directional derivatives by a test).
+_Q = ("quat_w", "quat_x", "quat_y", "quat_z")
+_VB = ("u", "v", "w")
+_OM = ("p", "q", "r")
+_WIND = ("wind_n", "wind_e", "wind_d")
+_ALL = _VB + _OM + _Q + INPUTS
+DEPENDENCIES: dict[str, tuple[str, ...]] = {
+    **{s: (s,) for s in STATES},
+    **{n: _Q + _VB for n in ("vel_n", "vel_e", "vel_d")},
+    **{n: _Q for n in ("roll", "pitch", "yaw")},
+    **{n: _VB + _Q + _WIND for n in ("airspeed", "alpha", "beta")},
     "thrust1": ("omega1",),
     "thrust2": ("omega2",),
-    **{n: INPUTS for n in ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")},
+    **{n: _ALL for n in ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")},
+    **{f"der({s})": _Q + _VB for s in ("pos_n", "pos_e", "pos_d")},
+    **{f"der({s})": _ALL for s in _VB + _OM},
+    **{f"der({s})": _Q + _OM for s in _Q},
 }
+# Outputs that depend directly (algebraically) on the inputs at the same instant.
+FEEDTHROUGH: dict[str, tuple[str, ...]] = {
+    n: tuple(d for d in deps if d in INPUTS) for n, deps in DEPENDENCIES.items() if n in OUTPUTS}
 
 
 def defaults(names: tuple[str, ...] = PARAMETERS) -> dict[str, float]:

@@ -215,7 +215,7 @@ def test_wrong_guid_and_wrong_interface_are_refused(unpacked) -> None:
     L = _Lib(unpacked)
     assert not L.lib.fmi2Instantiate(b"x", 1, b"{00000000-0000-0000-0000-000000000000}", None, None, 0, 0)
     assert not L.lib.fmi2Instantiate(b"x", 1, None, None, None, 0, 0)
-    assert not L.lib.fmi2Instantiate(b"x", 0, L.guid, None, None, 0, 0)  # Model Exchange not offered
+    assert not L.lib.fmi2Instantiate(b"x", 7, L.guid, None, None, 0, 0)  # neither ME (0) nor CS (1)
     assert not L.lib.fmi2Instantiate(None, 1, L.guid, None, None, 0, 0)
 
 

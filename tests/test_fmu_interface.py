@@ -23,6 +23,9 @@ fmi2SetString fmi2GetFMUstate fmi2SetFMUstate fmi2FreeFMUstate fmi2SerializedFMU
 fmi2SerializeFMUstate fmi2DeSerializeFMUstate fmi2GetDirectionalDerivative fmi2SetRealInputDerivatives
 fmi2GetRealOutputDerivatives fmi2DoStep fmi2CancelStep fmi2GetStatus fmi2GetRealStatus
 fmi2GetIntegerStatus fmi2GetBooleanStatus fmi2GetStringStatus""".split()
+MODEL_EXCHANGE = """fmi2EnterEventMode fmi2NewDiscreteStates fmi2EnterContinuousTimeMode fmi2CompletedIntegratorStep
+fmi2SetTime fmi2SetContinuousStates fmi2GetDerivatives fmi2GetEventIndicators fmi2GetContinuousStates
+fmi2GetNominalsOfContinuousStates""".split()
 
 
 def test_fmpy_validate_returns_no_message(fmu_path: Path) -> None:
@@ -34,7 +37,7 @@ def test_archive_layout(fmu_path: Path) -> None:
     assert "modelDescription.xml" in names
     assert "binaries/linux64/TailSitter.so" in names
     assert "documentation/index.html" in names
-    for src in ("model.c", "solver.c", "fmi2.c", "model.h", "solver.h", "variables.h"):
+    for src in ("model.c", "model_cs.c", "solver.c", "fmi2.c", "model.h", "model_eqs.h", "solver.h", "variables.h"):
         assert f"sources/{src}" in names
 
 
@@ -42,7 +45,7 @@ def test_only_fmi_symbols_exported(unpacked) -> None:
     so = Path(unpacked.directory) / "binaries" / "linux64" / "TailSitter.so"
     out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
     syms = {line.split()[-1] for line in out.splitlines() if line.split() and line.split()[1] in "TDBR"}
-    assert syms == set(CS_AND_COMMON)
+    assert syms == set(CS_AND_COMMON) | set(MODEL_EXCHANGE)
 
 
 def test_model_description_matches_variable_table(fmu_path: Path) -> None:
@@ -57,7 +60,7 @@ def test_model_description_matches_variable_table(fmu_path: Path) -> None:
         assert mv.description
         if v.type == "Real":
             assert mv.unit == v.unit, v.name
-        if v.causality != "output":
+        if v.causality in ("input", "parameter"):
             assert float(mv.start) == pytest.approx(v.start, rel=0, abs=0), v.name
     # The interface names of the product (issue 2).
     for n in "omega1 omega2 delta1 delta2 wind_n wind_e wind_d".split():
@@ -80,10 +83,18 @@ def test_model_structure_dependencies(fmu_path: Path) -> None:
     md = read_model_description(str(fmu_path))
     deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     assert set(deps) == set(V.OUTPUTS)
-    assert deps["pos_n"] == set() and deps["quat_w"] == set()
+    assert deps["pos_n"] == {"pos_n"} and deps["quat_w"] == {"quat_w"}
     assert deps["thrust1"] == {"omega1"}
-    assert deps["F_x"] == set(V.INPUTS)
-    assert {u.variable.name for u in md.initialUnknowns} == set(V.OUTPUTS)
+    assert deps["F_x"] >= set(V.INPUTS)
+    der = {u.variable.name: {d.name for d in u.dependencies} for u in md.derivatives}
+    assert list(der) == list(V.DERIVATIVES)
+    assert {md.modelVariables[i].name for i in range(len(md.modelVariables))
+            if md.modelVariables[i].derivative is not None} == set(V.DERIVATIVES)
+    for v in md.modelVariables:
+        if v.derivative is not None:
+            assert v.name == f"der({v.derivative.name})"
+    assert {u.variable.name for u in md.initialUnknowns} == set(V.OUTPUTS) | set(V.DERIVATIVES)
+    assert md.modelExchange is not None and md.modelExchange.providesDirectionalDerivative
 
 
 def test_python_defaults_are_the_fmu_start_values(fmu_path: Path) -> None:
