@@ -172,13 +172,15 @@ def test_envelope_loading(tmp_path: Path) -> None:
     write_envelope_csv(str(p), envelope_rows(9))
     e = load_envelope(p)
     assert e.n == 9 and e.branches() == ["1"] and e.has("alpha_deg")
-    with pytest.raises(LoadError, match="missing envelope column"):
+    with pytest.raises(LoadError, match="e.csv.*column.*airspeed"):
         parse_envelope(b"a,b\n1,2\n", "e.csv")
-    with pytest.raises(LoadError, match="looks like a trajectory"):
+    with pytest.raises(LoadError, match="trajectory"):
         parse_envelope(b"time,pos_n\n0,1\n", "e.csv")
-    # rows with NaN (infeasible trim) are dropped, not fatal, as long as some remain
-    e2 = parse_envelope(b"theta_deg,airspeed,omega,delta_deg,branch\n10,nan,1,1,a\n20,5,500,-3,a\n", "e.csv")
-    assert e2.n == 1 and e2.branch == ["a"]
+    for bad in (b"", b"\x00\x01binary", b"theta_deg,airspeed,omega,delta_deg,thrust,branch\n10,nan,1,1,1,0\n"):
+        with pytest.raises(LoadError, match="e.csv"):
+            parse_envelope(bad, "e.csv")
+    e2 = parse_envelope(b"theta_deg,airspeed,omega,delta_deg,thrust,branch\n20,5,500,-3,1.1,0\n10,9,400,-6,.7,0\n", "e.csv")
+    assert e2.n == 2 and e2.branch == ["0", "0"] and list(e2["theta_deg"]) == [10, 20]
 
 
 # --- sampler and plots ------------------------------------------------------------------------------

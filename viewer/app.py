@@ -285,7 +285,7 @@ class ViewerApp:
         """Chase view of the aircraft (trim view: the trim aircraft; no follow: the whole track)."""
         if self.envelope.active:
             look = self.envelope.position
-            return look + np.array([2.0, -3.0, 0.8]) * self.geom.size, look
+            return look + np.array([3.2, -1.2, 0.6]) * self.geom.size, look  # from the east: pitch visible
         if not self.follow:
             return overview_camera(self.sampler.pos_view, self.geom.size)
         look = self.sampler.state(self.playback.time).position

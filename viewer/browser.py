@@ -92,6 +92,8 @@ def canvas_has_pixels(page: Any) -> bool:
         from PIL import Image  # matplotlib depends on pillow
     except ImportError:  # pragma: no cover
         return len(png) > 10000
-    im = Image.open(io.BytesIO(png)).convert("RGB").resize((64, 40))
-    colours = set(im.getdata())
+    import numpy as np
+
+    im = np.asarray(Image.open(io.BytesIO(png)).convert("RGB").resize((64, 40)))
+    colours = {tuple(c) for c in im.reshape(-1, 3)}
     return len(colours) > 8

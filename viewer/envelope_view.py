@@ -145,6 +145,8 @@ class EnvelopeView:
         if env.has("thrust"):
             rows.append(("thrust", f"{env['thrust'][i]:.3f} N per propeller"))
         rows.append(("branch", env.branch[i]))
+        if env.has("within_limits"):
+            rows.append(("within omega/delta limits", "yes" if env["within_limits"][i] else "**no**"))
         self.readout.content = "| | |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows)
         self._update_cursor()
         if self.active:

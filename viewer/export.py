@@ -9,6 +9,7 @@ from __future__ import annotations
 import socket
 from pathlib import Path
 
+import numpy as np
 import viser
 
 from tailsitter_fmu.files import atomic_open
@@ -24,6 +25,11 @@ def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
+
+
+def display_scale(extent: float, size: float) -> float:
+    """Aircraft enlargement for an overview of a track of ``extent`` m (1 = true size)."""
+    return float(min(50.0, max(1.0, round(extent / (40.0 * size)))))
 
 
 def build_html(traj: Trajectory, geom: VehicleGeometry, fps: float = 30.0, dark_mode: bool = False) -> str:
@@ -43,6 +49,11 @@ def build_html(traj: Trajectory, geom: VehicleGeometry, fps: float = 30.0, dark_
         add_ground(server.scene, "/ground", pos)
         add_flight_path(server.scene, "/path", pos)
         vehicle = VehicleModel(server.scene, "/vehicle", geom, animate_controls=sampler.has_inputs)
+        # the file opens on an overview of the whole track: enlarge the aircraft so it stays visible there
+        extent = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0)))
+        k = display_scale(extent, geom.size)
+        vehicle.frame.scale = k
+        vehicle.arrow_scale *= k
         vehicle.update(sampler.state(traj.t0))
         rec = server.get_scene_serializer()
         for k in range(n_frames):

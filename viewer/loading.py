@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -276,12 +277,45 @@ def _check_envelope_columns(cols: dict[str, FloatArray], name: str) -> None:
 
 
 def parse_envelope(data: bytes, name: str) -> Envelope:
-    """Parse a trim-envelope CSV (theta_deg, airspeed, omega, delta_deg[, thrust, branch, ...])."""
+    """Parse a trim-envelope CSV as written by ``python -m tailsitter_fmu trim``.
+
+    The project's own reader (tailsitter_fmu.envelope_plot.load_envelope_csv) validates the file when
+    it is available; otherwise a tolerant reader here needs theta_deg, airspeed, omega, delta_deg.
+    """
     if len(data) == 0:
         raise LoadError(f"{name}: the file is empty")
     if data.startswith(NPY_MAGIC):
         raise LoadError(f"{name}: an envelope must be a CSV file, this is a .npy array")
     text = _decode_text(data, name)
+    first = text.lstrip().splitlines()[0] if text.strip() else ""
+    if "pos_n" in first and "theta_deg" not in first:
+        raise LoadError(f"{name}: this is a trajectory, not a trim envelope: pass it as the RESULT file")
+    try:
+        from tailsitter_fmu.envelope_plot import EnvelopeFileError, load_envelope_csv
+    except ImportError:
+        return _parse_envelope_tolerant(text, name)
+    with tempfile.TemporaryDirectory(prefix="viewer-envelope-") as d:
+        tmp = Path(d) / "envelope.csv"
+        tmp.write_bytes(data)
+        try:
+            e = load_envelope_csv(tmp)
+        except EnvelopeFileError as err:
+            msg = str(err).replace(repr(str(tmp)), repr(name)).replace(str(tmp), name)
+            raise LoadError(msg) from None
+    n = len(e)
+    cols = {"theta_deg": np.asarray(e.alpha_deg, dtype=np.float64),  # level flight, no wind: theta = alpha
+            "alpha_deg": np.asarray(e.alpha_deg, dtype=np.float64),
+            "airspeed": np.asarray(e.airspeed, dtype=np.float64), "omega": np.asarray(e.omega, dtype=np.float64),
+            "delta_deg": np.asarray(e.delta_deg, dtype=np.float64), "thrust": np.asarray(e.thrust, dtype=np.float64),
+            "within_limits": np.asarray(e.within_limits, dtype=np.float64)}
+    branch = [str(int(b)) for b in e.branch]
+    order = np.lexsort((cols["theta_deg"], np.array([int(b) for b in branch])))
+    if n == 0:
+        raise LoadError(f"{name}: the envelope holds no trim point")
+    return Envelope(name=name, columns={k: v[order] for k, v in cols.items()}, branch=[branch[i] for i in order])
+
+
+def _parse_envelope_tolerant(text: str, name: str) -> Envelope:
     cols, txt = _parse_csv(text, name, text_columns=("branch",), check_header=lambda c: _check_envelope_columns(c, name))
     n = cols["theta_deg"].shape[0]
     keep = np.ones(n, dtype=bool)

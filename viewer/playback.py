@@ -100,7 +100,7 @@ class Playback:
     callback does the scene update.  Thread-safe setters for time, speed, loop and play state.
     """
 
-    def __init__(self, t0: float, t1: float, on_frame: Callable[[float], None], rate: float = 60.0) -> None:
+    def __init__(self, t0: float, t1: float, on_frame: Callable[[float], None], rate: float = 30.0) -> None:
         self._lock = threading.Lock()
         self.t0, self.t1 = t0, t1
         self._t = t0

@@ -30,6 +30,8 @@ RIGHT_COLOR = (40, 170, 60)
 WING_COLOR = (225, 225, 215)
 BELLY_COLOR = (70, 80, 95)
 
+NO_SHADOW: dict = {"cast_shadow": False, "receive_shadow": False}  # shadows cost a lot in software WebGL
+
 GEOMETRY_PARAMETERS = ("chord", "span", "prop_radius", "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "ac_offset")
 
 
@@ -125,12 +127,12 @@ class VehicleModel:
         self.frame = scene.add_frame(root, show_axes=False)
         main_len = HINGE_FROM_LE * c
         main_cx = geom.leading_edge_x - 0.5 * main_len
-        scene.add_box(f"{root}/wing", color=WING_COLOR, dimensions=(main_len, b, t), position=(main_cx, 0.0, 0.0))
+        scene.add_box(f"{root}/wing", color=WING_COLOR, **NO_SHADOW, dimensions=(main_len, b, t), position=(main_cx, 0.0, 0.0))
         # dark belly plate (+b3 side) so that back and belly can be told apart
-        scene.add_box(f"{root}/belly", color=BELLY_COLOR, dimensions=(main_len * 0.98, b * 0.98, 0.2 * t),
+        scene.add_box(f"{root}/belly", color=BELLY_COLOR, **NO_SHADOW, dimensions=(main_len * 0.98, b * 0.98, 0.2 * t),
                       position=(main_cx, 0.0, 0.5 * t + 0.1 * t))
         v, f = nose_mesh(geom)
-        scene.add_mesh_simple(f"{root}/nose", v, f, color=(255, 170, 30), flat_shading=True)
+        scene.add_mesh_simple(f"{root}/nose", v, f, color=(255, 170, 30), flat_shading=True, **NO_SHADOW)
         self.axes = scene.add_frame(f"{root}/axes", show_axes=True, axes_length=0.75 * b, axes_radius=0.012 * b,
                                     visible=False)
         el_len = (1.0 - HINGE_FROM_LE) * c
@@ -140,7 +142,7 @@ class VehicleModel:
         for i, (side, col) in enumerate(((-1.0, LEFT_COLOR), (1.0, RIGHT_COLOR))):
             hinge = scene.add_frame(f"{root}/elevon{i + 1}", show_axes=False,
                                     position=(geom.hinge_x, side * (gap / 2 + el_span / 2), 0.0))
-            scene.add_box(f"{root}/elevon{i + 1}/surface", color=col, dimensions=(el_len, el_span, 0.7 * t),
+            scene.add_box(f"{root}/elevon{i + 1}/surface", color=col, **NO_SHADOW, dimensions=(el_len, el_span, 0.7 * t),
                           position=(-0.5 * el_len, 0.0, 0.0))
             self.elevons.append(hinge)
         self.props: list[viser.FrameHandle] = []
@@ -150,14 +152,14 @@ class VehicleModel:
             # the propeller plane is drawn a little ahead of the leading edge so it does not cut the wing
             clear = max(0.0, geom.leading_edge_x + 0.12 * c - p[0])
             mount = scene.add_frame(f"{root}/prop{i + 1}_mount", show_axes=False, position=p)
-            scene.add_box(f"{root}/prop{i + 1}_mount/motor", color=(60, 60, 60),
+            scene.add_box(f"{root}/prop{i + 1}_mount/motor", color=(60, 60, 60), **NO_SHADOW,
                           dimensions=(clear + 0.25 * c, 0.12 * c, 0.12 * c), position=(clear / 2 - 0.1 * c, 0, 0))
             rotor = scene.add_frame(f"{root}/prop{i + 1}_mount/rotor", show_axes=False, position=(clear, 0.0, 0.0))
-            scene.add_box(f"{root}/prop{i + 1}_mount/rotor/blades", color=col, dimensions=(0.01 * c, 2 * R, 0.14 * R))
-            scene.add_box(f"{root}/prop{i + 1}_mount/rotor/tip", color=(250, 250, 250),
+            scene.add_box(f"{root}/prop{i + 1}_mount/rotor/blades", color=col, **NO_SHADOW, dimensions=(0.01 * c, 2 * R, 0.14 * R))
+            scene.add_box(f"{root}/prop{i + 1}_mount/rotor/tip", color=(250, 250, 250), **NO_SHADOW,
                           dimensions=(0.012 * c, 0.15 * R, 0.145 * R), position=(0.0, 0.9 * R, 0.0))
             disc = scene.add_mesh_simple(f"{root}/prop{i + 1}_mount/disc", dv, df, color=col, opacity=0.25,
-                                         side="double", position=(clear, 0.0, 0.0), visible=False, cast_shadow=False)
+                                         side="double", position=(clear, 0.0, 0.0), visible=False, **NO_SHADOW)
             self.props.append(rotor)
             self.discs.append(disc)
         sz = geom.size
@@ -265,7 +267,7 @@ def add_ground(scene: viser.SceneApi, name: str, pos_view: FloatArray) -> viser.
     big = max(w, h)
     return scene.add_grid(name, width=w, height=h, plane="xy", position=(cx, cy, 0.0),
                           cell_size=1.0 if big <= 200 else 10.0, section_size=10.0 if big <= 200 else 100.0,
-                          fade_distance=3.0 * big, shadow_opacity=0.2)
+                          fade_distance=3.0 * big, shadow_opacity=0.0)
 
 
 def overview_camera(pos_view: FloatArray, size: float) -> tuple[FloatArray, FloatArray]:
