@@ -64,13 +64,16 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
-def model_guid() -> str:
+def model_guid(src_dir: Path = ROOT / "fmu_src") -> str:
     """Deterministic GUID: a hash of the variable table and the model sources."""
     h = hashlib.sha256()
     for v in VARIABLES:
         h.update(repr(v).encode())
     for name in SOURCES + HEADERS:
-        h.update((ROOT / "fmu_src" / name).read_bytes())
+        try:
+            h.update((src_dir / name).read_bytes())
+        except OSError as e:
+            raise BuildError(f"cannot read model source {src_dir / name}: {e.strerror}") from None
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
 
 
@@ -229,9 +232,8 @@ def exported_symbols(so: Path) -> list[str]:
     return [line.split()[-1] for line in proc.stdout.splitlines() if line.split() and line.split()[1] in "TDBR"]
 
 
-def build(out: Path, sanitize: bool = False, verbose: bool = True) -> Path:
-    src_dir = ROOT / "fmu_src"
-    guid = model_guid()
+def build(out: Path, sanitize: bool = False, verbose: bool = True, src_dir: Path = ROOT / "fmu_src") -> Path:
+    guid = model_guid(src_dir)
     with tempfile.TemporaryDirectory(prefix="tailsitter-build-") as tmp:
         t = Path(tmp)
         gen = t / "gen"
@@ -268,10 +270,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "dist" / f"{MODEL_IDENTIFIER}.fmu", help="output .fmu path")
     ap.add_argument("--sanitize", action="store_true", help="build with AddressSanitizer + UBSan")
+    ap.add_argument("--src", type=Path, default=ROOT / "fmu_src", help="C sources (default: fmu_src/)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
-        build(args.out, sanitize=args.sanitize, verbose=not args.quiet)
+        build(args.out, sanitize=args.sanitize, verbose=not args.quiet, src_dir=args.src)
     except BuildError as e:
         print(f"build.py: error: {e}", file=sys.stderr)
         return 1
