@@ -141,8 +141,8 @@ def test_bad_upload_is_reported_and_keeps_the_flight(live: tuple[ViewerApp, Any,
     bad.write_bytes(b"\x00\xff\x10 not a trajectory")
     page.locator(f'[id="file_upload_{app.upload._impl.uuid}"]').set_input_files(str(bad))
     page.get_by_text("Trajectory not loaded").first.wait_for(timeout=10000)
+    wait_for(lambda: "binary file" in app.file_status.content, what="the error in the File folder")
     assert app.traj is before
-    assert "binary file" in app.file_status.content
     # a good upload replaces the flight
     good = d / "short.csv"
     write_csv(str(good), hover_to_cruise(duration=5.0, rate=50.0))
@@ -172,3 +172,4 @@ def test_export_button_writes_html_that_renders_offline(live: tuple[ViewerApp, A
         offline.screenshot(path=str(artifacts_dir / "viewer_offline_export.png"))
     finally:
         offline.close()
+

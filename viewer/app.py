@@ -319,8 +319,8 @@ class ViewerApp:
         try:
             env = parse_envelope(f.content, f.name or "upload")
         except LoadError as e:
-            self._error(event.client, "Envelope not loaded", str(e))
             self.envelope.info.content = f"**Not loaded:** {e}"
+            self._error(event.client, "Envelope not loaded", str(e))
             return
         self.envelope.set_envelope(env)
         self._notify(event.client, "Envelope loaded", f"{env.name}: {env.n} trim points")
@@ -331,8 +331,8 @@ class ViewerApp:
         try:
             traj = parse_trajectory(f.content, f.name or "upload")
         except LoadError as e:
-            self._error(event.client, "Trajectory not loaded", f"{e} (still showing {self.traj.name})")
             self.file_status.content = f"**Not loaded:** {e}  \nStill showing **{self.traj.name}**."
+            self._error(event.client, "Trajectory not loaded", f"{e} (still showing {self.traj.name})")
             return
         self._install(traj)
         self.source = None

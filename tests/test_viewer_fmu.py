@@ -1,0 +1,57 @@
+"""The viewer on a trajectory co-simulated with the project's FMU, in headless chromium.
+
+Separate module: playwright's sync API cannot nest inside the browser module's shared page.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+import viser
+
+from test_viewer_browser import pose_is, wait_for
+from viewer.app import ViewerApp
+from viewer.browser import BrowserMissing, browser_page, canvas_has_pixels, chromium_path, wait_live
+from viewer.cli import load_geometry
+from viewer.export import free_port
+from viewer.loading import load_trajectory
+
+
+def test_real_fmu_trajectory(fmu_path: Path, tmp_path: Path, artifacts_dir: Path) -> None:
+    """A trajectory co-simulated with the project's FMU loads and renders (hover, then a nose-down elevon step)."""
+    try:
+        chromium_path()
+    except BrowserMissing as e:
+        pytest.fail(str(e))
+    from tailsitter_fmu.parameters import default_parameters, hover_omega
+    from tailsitter_fmu.simulation import simulate, write_result
+
+    w = hover_omega(default_parameters())
+
+    def inputs(t: float, _: dict) -> dict[str, float]:
+        d = 0.01 if t > 0.5 else 0.0
+        return {"omega1": -1.02 * w, "omega2": 1.02 * w, "delta1": d, "delta2": d}
+
+    csv = tmp_path / "real.csv"
+    write_result(simulate(fmu_path, 3.0, 0.01, inputs=inputs), csv)
+    traj = load_trajectory(csv)
+    assert traj.has("omega1", "delta1", "airspeed")
+    port = free_port()
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    app = ViewerApp(server, traj, load_geometry(None))
+    try:
+        with browser_page(1280, 800) as page:
+            page.goto(f"http://127.0.0.1:{port}")
+            wait_live(server, page, timeout=40.0)
+            thumb = page.locator(f'[id="{app.time_slider._impl.uuid}"]').get_by_role("slider")
+            thumb.focus()
+            thumb.press("End")
+            wait_for(lambda: pose_is(app, traj.t1), what="the last sample of the FMU trajectory")
+            time.sleep(1.0)
+            assert canvas_has_pixels(page)
+            page.screenshot(path=str(artifacts_dir / "viewer_real_fmu.png"))
+    finally:
+        app.close()
+        server.stop()
