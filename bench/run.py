@@ -218,7 +218,8 @@ def summary_rows(report: dict) -> list[dict]:
             row("FMU raw (C)", f"{label}: RHS evaluations / CPU s ({e['rhs_evaluations']} RHS, "
                 f"{e['rhs_per_comm_step']:.2f} per step, count {'exact' if e['replay_matches_fmu_bitwise'] else 'NOT verified'})",
                 e["rhs_per_s"]["median"], _spread(e["rhs_per_s"]), ">= 1e6", e["meets_target_rhs_per_s"])
-            row("FMU raw (C)", f"{label}: share of step time in model_rhs", e["rhs_share_of_step_time"])
+            row("FMU raw (C)", f"{label}: share of step time in model_rhs (rest: integrator, FMI layer)",
+                f"{100 * e['rhs_share_of_step_time']:.0f} %")
     elif b:
         failed("FMU raw (C)", b)
 
@@ -231,6 +232,7 @@ def summary_rows(report: dict) -> list[dict]:
                 target = ">= 1000" if tag == "10ms" and tier in ("instance", "fmu2slave") else ""
                 met = t["rtf_wall"]["median"] >= 1000 if target else None
                 share = f", Python layer {100 * t['python_layer_share_cpu']:.0f} % of CPU" if tier != "c" else ""
+                share += f"; CPU-time RTF {t['rtf_cpu']['median']:,.0f} x, {t['us_per_step_cpu']:.1f} us/step"
                 row("FMU via FMPy", f"{tag} steps, {tier}: real-time factor (wall){share}",
                     t["rtf_wall"]["median"], _spread(t["rtf_wall"]), target, met, "x")
         top = r.get("profile_instance_10ms", [])[:3]
