@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("build", "trim", "simulate")
+COMMANDS = ("build", "trim", "simulate", "sweep")
 
 
 class UserError(Exception):
