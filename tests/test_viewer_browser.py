@@ -147,7 +147,7 @@ def test_bad_upload_is_reported_and_keeps_the_flight(live: tuple[ViewerApp, Any,
     good = d / "short.csv"
     write_csv(str(good), hover_to_cruise(duration=5.0, rate=50.0))
     page.locator(f'[id="file_upload_{app.upload._impl.uuid}"]').set_input_files(str(good))
-    wait_for(lambda: app.traj.name == "short.csv", what="the uploaded trajectory")
+    wait_for(lambda: "Loaded **short.csv**" in app.file_status.content, what="the uploaded trajectory")
     assert app.traj.n == 251 and float(app.time_slider.max) == pytest.approx(5.0)
 
 
