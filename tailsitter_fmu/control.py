@@ -58,32 +58,43 @@ class TrimTable:
     theta: np.ndarray
     omega: np.ndarray
     delta: np.ndarray
+    within_limits: np.ndarray  # omega <= omega_max and |delta| <= delta_max at that point
     v_max: float  # fastest trim point within omega_max and delta_max
 
     @staticmethod
     def build(params: Mapping[str, float], n: int = 4000) -> "TrimTable":
         theta = np.radians(np.linspace(90.0, 0.5, n))
         r = trim(theta, params)
-        ok = r.within_limits
-        # the branch connected to hover: walk down from 90 deg while V grows and the limits hold
-        if not len(r) or not ok[0] or abs(r.point_theta[0] - math.pi / 2) > 1e-12:
-            raise ControlDesignError("no hover trim point within the actuator limits for these parameters")
+        # the branch connected to hover: walk down from 90 deg while V grows
+        if not len(r) or abs(r.point_theta[0] - math.pi / 2) > 1e-12 or not r.within_limits[0]:
+            need = float(r.omega[0]) if len(r) else float("nan")
+            raise ControlDesignError(f"this vehicle cannot hover within its actuator limits: phi-trim at pitch 90 deg "
+                                     f"needs omega = {need:.1f} rad/s, omega_max = {params['omega_max']:g} rad/s")
         idx = [0]
         for j in range(1, len(r)):
             if r.point_theta[j] == r.point_theta[idx[-1]]:
                 continue  # second branch at the same theta
-            if not ok[j] or r.airspeed[j] <= r.airspeed[idx[-1]] or r.point_theta[j] >= r.point_theta[idx[-1]]:
+            if r.airspeed[j] <= r.airspeed[idx[-1]] or r.omega[j] > 2.0 * params["omega_max"]:
                 break
             idx.append(j)
-        idx_a = np.array(idx)
-        return TrimTable(V=r.airspeed[idx_a], theta=r.point_theta[idx_a], omega=r.omega[idx_a],
-                         delta=r.delta[idx_a], v_max=float(r.airspeed[idx_a[-1]]))
+        ia = np.array(idx)
+        ok = r.within_limits[ia]
+        return TrimTable(V=r.airspeed[ia], theta=r.point_theta[ia], omega=r.omega[ia], delta=r.delta[ia],
+                         within_limits=ok, v_max=float(r.airspeed[ia][ok].max()))
 
     def at(self, V: float) -> OperatingPoint:
-        V = min(max(float(V), 0.0), self.v_max)
+        V = min(max(float(V), 0.0), float(self.V[-1]))
         return OperatingPoint(theta=float(np.interp(V, self.V, self.theta)), V=V,
                               omega=float(np.interp(V, self.V, self.omega)),
                               delta=float(np.interp(V, self.V, self.delta)))
+
+    def feasible(self, V: float) -> bool:
+        """Is the level-flight trim at ``V`` within the actuator limits?"""
+        if not 0.0 <= V <= self.V[-1]:
+            return False
+        j = int(np.searchsorted(self.V, V))
+        lo, hi = max(j - 1, 0), min(j, self.V.size - 1)
+        return bool(self.within_limits[lo] and self.within_limits[hi])
 
 
 # --- LQR weights and gains ---------------------------------------------------------------------------
@@ -149,7 +160,10 @@ def _fmu_digest(fmu: Unpacked) -> str:
 
 
 def _key(fmu_digest: str, params: Mapping[str, float], V: float) -> str:
-    text = CACHE_VERSION + fmu_digest + repr(tuple(float(params[k]) for k in PARAMETERS)) + repr(float(V))
+    from .linearize import EPS_U, EPS_X, H_DEFAULT, TOL_DEFAULT
+
+    text = (CACHE_VERSION + fmu_digest + repr(tuple(float(params[k]) for k in PARAMETERS)) + repr(float(V))
+            + repr((EPS_X.tolist(), EPS_U.tolist(), H_DEFAULT, TOL_DEFAULT)))
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -214,10 +228,10 @@ class GainSchedule:
 
 def schedule_grid(v_needed: float, table: TrimTable) -> np.ndarray:
     """The scheduling airspeeds: BASE_GRID up to the first point beyond ``v_needed`` (within the envelope)."""
-    top = min(table.v_max, max(v_needed, 0.0))
+    top = min(float(table.V[-1]), max(v_needed, 0.0))
     grid = [v for v in BASE_GRID if v < top]
     grid.append(top if not grid or top > grid[-1] else grid[-1])
-    nxt = [v for v in BASE_GRID if v > top and v <= table.v_max]
+    nxt = [v for v in BASE_GRID if v > top and v <= table.V[-1]]
     if nxt:
         grid.append(nxt[0])
     return np.array(sorted(set(grid)))
@@ -228,8 +242,8 @@ def build_schedule(fmu: Unpacked, params: Params, v_needed: float, weights: Weig
     """The gain schedule covering hover to ``v_needed`` (m/s) for the vehicle ``params``."""
     weights = weights or Weights()
     table = table or TrimTable.build(params)
-    if v_needed > table.v_max:
-        raise ControlDesignError(f"{v_needed:.2f} m/s is beyond the trim envelope ({table.v_max:.2f} m/s)")
+    if v_needed > table.V[-1]:
+        raise ControlDesignError(f"{v_needed:.2f} m/s is beyond the trim envelope ({table.V[-1]:.2f} m/s)")
     digest = _fmu_digest(fmu)
     V = schedule_grid(v_needed, table)
     lins = tuple(cached_linearization(fmu, params, table.at(v), digest, disk=disk_cache) for v in V)
@@ -271,7 +285,7 @@ class Controller:
     """The scheduled LQR with its feedforward, integrator and wind estimate (state between calls)."""
 
     def __init__(self, schedule: GainSchedule, params: Mapping[str, float], omega_min: float = 0.0,
-                 wind_tau: float = 0.05, position_clip: float = 3.0, integral_clip: float = 5.0):
+                 wind_tau: float = 0.0, position_clip: float = 3.0, integral_clip: float = 5.0):
         self.schedule = schedule
         self.omega_max = float(params["omega_max"])
         self.delta_max = float(params["delta_max"])
@@ -289,6 +303,8 @@ class Controller:
         self.integral = np.zeros(3)
         self.wind: np.ndarray | None = None
         self.x_ff: np.ndarray | None = None
+        self._ff_key: tuple[float, ...] | None = None
+        self._ff_res = 0.0
         self.last: dict[str, float] = {}
 
     def feedforward(self, ref: Reference) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
@@ -305,13 +321,18 @@ class Controller:
         if self.x_ff is None:
             op = self.schedule.trim.at(max(vx, 0.0))
             self.x_ff = np.array([op.theta, op.omega, op.delta])
-        x, res = self.ftrim.solve(self.x_ff, vx, vz, fx, fz)
+        key = (round(vx, 7), round(vz, 7), round(fx, 7), round(fz, 7))
+        if key == self._ff_key:  # constant segments (hover, cruise): the same solution
+            x, res = self.x_ff.copy(), self._ff_res
+        else:
+            x, res = self.ftrim.solve(self.x_ff, vx, vz, fx, fz)
         if not (res < 1e-3 and np.all(np.isfinite(x))):
             op = self.schedule.trim.at(max(vx, 0.0))  # fall back to level trim
             x = np.array([op.theta, op.omega, op.delta])
         x[1] = min(max(x[1], self.omega_min), self.omega_max)
         x[2] = min(max(x[2], -self.delta_max), self.delta_max)
         self.x_ff = x
+        self._ff_key, self._ff_res = key, res
         q_ref = quat_mul(quat_mul(quat_axis(2, ref.yaw), quat_axis(0, bank)), quat_axis(1, float(x[0])))
         u_ff = np.array([-x[1], x[1], x[2], x[2]])
         self.last = {"V_sched": V_s, "theta_ref": float(x[0]), "bank_ref": bank, "trim_residual": res}

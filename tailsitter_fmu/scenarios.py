@@ -325,18 +325,23 @@ def validate(sc: Scenario, params: Mapping[str, float] | None = None) -> tuple[P
     s = sc.spec
     for key in ("cruise_speed", "speed"):
         v = getattr(s, key, None)
-        if v is not None and v > table.v_max:
+        if v is None:
+            continue
+        if v > table.v_max:
             raise ScenarioError(f"{sc.source}: [{sc.kind}] {key} = {v:g} m/s is beyond the phi-trim envelope of this "
                                 f"vehicle: the fastest level-flight trim within omega_max and delta_max is "
                                 f"{table.v_max:.2f} m/s")
+        if not table.feasible(v):
+            raise ScenarioError(f"{sc.source}: [{sc.kind}] {key} = {v:g} m/s: the level-flight trim (phi-trim) at "
+                                "this speed is outside omega_max / delta_max for this vehicle")
     if sc.kind == "turn":
         bank = math.degrees(math.atan(s.speed * math.radians(s.turn_rate_deg) / p["g"]))
         if bank > MAX_BANK_DEG:
             raise ScenarioError(f"{sc.source}: [turn] turn_rate_deg = {s.turn_rate_deg:g} at {s.speed:g} m/s needs a "
                                 f"bank of {bank:.0f} deg (at most {MAX_BANK_DEG:g})")
-    if speed_needed(sc) > table.v_max:
+    if speed_needed(sc) > table.V[-1]:
         raise ScenarioError(f"{sc.source}: speed {speed_needed(sc):.2f} m/s (with the gust) is beyond the "
-                            f"phi-trim envelope ({table.v_max:.2f} m/s)")
+                            f"phi-trim envelope ({table.V[-1]:.2f} m/s)")
     return p, table
 
 
@@ -497,7 +502,7 @@ def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, params: Mapping[
     unpacked, owns = _resolve_fmu(fmu)
     try:
         try:
-            schedule = build_schedule(unpacked, p_des, min(speed_needed(sc) + 2.0, table.v_max), table=table)
+            schedule = build_schedule(unpacked, p_des, min(speed_needed(sc) + 2.0, float(table.V[-1])), table=table)
         except ControlDesignError as e:
             raise FlightError(f"controller design failed: {e}") from None
         except FMUError as e:
@@ -592,8 +597,9 @@ def compute_metrics(sc: Scenario, r: np.ndarray, pl: Plan, params: Mapping[str, 
     dt = sc.step
     pos = np.stack([r["pos_n"], r["pos_e"], r["pos_d"]], axis=1)
     err = np.linalg.norm(pos - pl.pos, axis=1)
-    m: dict[str, float] = {"duration": float(t[-1]), "max_position_error": float(err.max()),
-                           "final_position_error": float(err[-1])}
+    ctl = ~pl.cut  # the reference means nothing once the propellers are cut
+    m: dict[str, float] = {"duration": float(t[-1]), "max_position_error": float(err[ctl].max()),
+                           "final_position_error": float(err[ctl][-1])}
     m["longest_saturation"] = saturation_time(r, params, dt, ~pl.cut)
     V = r["airspeed"]
     if sc.kind == "hover":

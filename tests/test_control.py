@@ -1,0 +1,182 @@
+"""Linearisation through the FMU, the gain schedule and the control-law helpers."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from tailsitter_fmu import control
+from tailsitter_fmu.control import ForceTrim, TrimTable, Weights, augmented, build_schedule, lqr
+from tailsitter_fmu.linearize import (NX, STATE_NAMES, OperatingPoint, euler_from_quat, linearize, quat_exp,
+                                      quat_from_euler, quat_log, quat_mul)
+from tailsitter_fmu.parameters import default_parameters, hover_omega
+from tailsitter_fmu.trim import trim
+
+P = default_parameters()
+I = {n: i for i, n in enumerate(STATE_NAMES)}
+
+
+@pytest.fixture(autouse=True, scope="module")
+def private_cache(tmp_path_factory: pytest.TempPathFactory):
+    """Disk cache of the linearisations in a temporary directory, never the user's or the repo."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
+    yield
+    mp.undo()
+
+
+def hover_op() -> OperatingPoint:
+    return OperatingPoint(math.pi / 2, 0.0, hover_omega(P), 0.0)
+
+
+def cruise_op(V: float = 12.0) -> OperatingPoint:
+    return TrimTable.build(P).at(V)
+
+
+@pytest.fixture(scope="module")
+def lin_hover(unpacked):
+    return linearize(unpacked, P, hover_op())
+
+
+@pytest.fixture(scope="module")
+def lin_cruise(unpacked):
+    return linearize(unpacked, P, cruise_op())
+
+
+# --- quaternion helpers ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("a", [np.zeros(3), np.array([1e-5, 0, 0]), np.array([0, 1e-5, 0]), np.array([0, 0, 1e-5]),
+                               np.array([0.3, -0.2, 0.1])])
+@pytest.mark.parametrize("theta", [math.pi / 2, 0.2, -math.pi / 2])
+def test_euler_round_trip_through_the_hover_singularity(a: np.ndarray, theta: float) -> None:
+    """Rotation errors about the trim attitude survive the FMU's ZYX initial-state parameters, also at
+    pitch +-90 deg where the Euler angles are singular (the reason the error state is a quaternion)."""
+    q = quat_mul(quat_from_euler(0.0, theta, 0.0), quat_exp(a))
+    q2 = quat_from_euler(*euler_from_quat(q))
+    assert min(np.abs(q - q2).max(), np.abs(q + q2).max()) < 1e-13
+    back = quat_log(quat_mul(np.array([1, -1, -1, -1]) * quat_from_euler(0.0, theta, 0.0), q2))
+    assert np.allclose(back, a, atol=1e-12)
+
+
+# --- linearisation ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("which", ["hover", "cruise"])
+def test_linearisation_agrees_with_itself_at_a_second_step(unpacked, which, lin_hover, lin_cruise) -> None:
+    """The finite-difference Jacobians do not depend on the step h used to measure them (logm of the
+    step map is exact for the linear part): h = 0.01 s and h = 0.004 s with other eps agree to 1e-4 of
+    the largest entry.  Not tighter: at hover the drag ~ |v| v is not differentiable at v = 0, so the
+    velocity columns there are of the order of eps itself (central differences give k eps)."""
+    lin = lin_hover if which == "hover" else lin_cruise
+    other = linearize(unpacked, P, lin.op, h=0.004, eps_x=control.np.array(
+        [2e-3, 2e-3, 2e-3, 3e-4, 3e-4, 3e-4, 3e-5, 3e-5, 3e-5, 3e-4, 3e-4, 3e-4]),
+        eps_u=np.array([3e-2, 3e-2, 3e-5, 3e-5]))
+    scale_A = np.abs(lin.A).max()
+    scale_B = np.abs(lin.B).max(axis=0)
+    assert np.abs(other.A - lin.A).max() < 1e-4 * scale_A
+    assert np.all(np.abs(other.B - lin.B).max(axis=0) < 1e-4 * scale_B)
+    # and the unperturbed trim is an equilibrium of the FMU: drift (m/s2, rad/s2) below 1e-5 g, the
+    # interpolation error of the trim table (4000 pitch angles) at 12 m/s
+    assert np.abs(lin.drift).max() < 1e-4
+
+
+def test_hover_jacobian_structure(lin_hover) -> None:
+    A, B = lin_hover.A, lin_hover.B
+    g = P["g"]
+    # thrust: omega2 (> 0) up, omega1 (< 0) more negative = more thrust; along the nose b1
+    assert B[I["du"], 1] > 0 and B[I["du"], 0] < 0
+    assert B[I["du"], 1] == pytest.approx(2 * P["kf"] * hover_omega(P) * (1 - 0.5 * P["wing_area"] / (
+        2 * math.pi * P["prop_radius"] ** 2) * P["Cd0"]) / P["mass"], rel=1e-4)
+    # gravity coupling: tilting the nose (body x up) about b3 / b2 tilts the thrust
+    assert A[I["dv"], I["a_z"]] == pytest.approx(g, rel=1e-6)
+    assert A[I["dw"], I["a_y"]] == pytest.approx(-g, rel=1e-6)
+    assert abs(A[I["du"], I["a_y"]]) < 1e-6 and abs(A[I["du"], I["a_z"]]) < 1e-6
+    # kinematics: body x is up (-down), body z is north at hover, heading 0
+    assert A[I["dp_d"], I["du"]] == pytest.approx(-1.0, abs=1e-9)
+    assert A[I["dp_n"], I["dw"]] == pytest.approx(1.0, abs=1e-9)
+    for k in ("p", "q", "r"):
+        assert A[I["a_" + "xyz"["pqr".index(k)]], I[k]] == pytest.approx(1.0, abs=1e-9)
+    # elevons: symmetric -> pitch (b2) moment, positive = nose down; differential -> b1 moment
+    assert B[I["q"], 2] < 0 and B[I["q"], 3] < 0
+    assert B[I["p"], 2] == pytest.approx(-B[I["p"], 3], rel=1e-6) and abs(B[I["p"], 2]) > 1
+    # nothing depends on the position
+    assert np.abs(A[:, 0:3]).max() < 1e-9
+
+
+def test_cruise_jacobian_kinematics(lin_cruise) -> None:
+    op = lin_cruise.op
+    A = lin_cruise.A
+    # position error rates: R(theta) dv + (v x) terms; along-track from du is cos(theta)
+    assert A[I["dp_n"], I["du"]] == pytest.approx(math.cos(op.theta), abs=1e-9)
+    assert A[I["dp_d"], I["a_y"]] == pytest.approx(-op.V, rel=1e-6)  # pitching up climbs
+    # gravity: pitch-up error decelerates along b1 by g cos(theta)
+    assert A[I["du"], I["a_y"]] == pytest.approx(-P["g"] * math.cos(op.theta), rel=1e-6)
+
+
+# --- the schedule -----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def schedule(unpacked):
+    t = time.perf_counter()
+    s = build_schedule(unpacked, P, 20.0)
+    return s, time.perf_counter() - t
+
+
+def test_closed_loop_is_stable_at_every_scheduling_point(schedule) -> None:
+    schedule, _ = schedule
+    assert schedule.V[0] == 0.0 and schedule.V[-1] >= 20.0
+    for V, ev in zip(schedule.V, schedule.closed_loop_eigenvalues()):
+        assert ev.real.max() < -0.05, f"V = {V}: slowest closed-loop eigenvalue {ev.real.max():.3g}"
+    # and between the points, with the interpolated gains, at the neighbouring linearisations
+    for j in range(len(schedule.V) - 1):
+        Vm = 0.5 * (schedule.V[j] + schedule.V[j + 1])
+        for lin in schedule.linearizations[j:j + 2]:
+            A, B = augmented(lin)
+            assert np.linalg.eigvals(A - B @ schedule.gains(Vm)).real.max() < 0
+
+
+def test_schedule_is_cached(unpacked, schedule, tmp_path) -> None:
+    """Seconds, not minutes; the second time from memory; on disk only under the cache dir."""
+    schedule, seconds = schedule
+    assert seconds < 60
+    t = time.perf_counter()
+    again = build_schedule(unpacked, P, 20.0)
+    assert time.perf_counter() - t < 1.0
+    assert np.array_equal(again.K, schedule.K)
+    assert list(control._cache_dir().glob("*.npz"))
+    assert str(control._cache_dir()).startswith(str(tmp_path.parent.parent))  # the test's temp cache
+
+
+def test_lqr_rejects_an_unstabilisable_design(lin_hover) -> None:
+    broken = type(lin_hover)(op=lin_hover.op, A=lin_hover.A, B=np.zeros_like(lin_hover.B), h=lin_hover.h,
+                             drift=lin_hover.drift)
+    with pytest.raises(control.ControlDesignError):
+        lqr(broken, Weights())
+
+
+# --- feedforward ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("V", [0.0, 3.0, 6.0, 12.0, 20.0])
+def test_force_trim_is_phi_trim_in_level_flight(V: float) -> None:
+    table = TrimTable.build(P)
+    op = table.at(V)
+    ft = ForceTrim(P)
+    x, res = ft.solve(np.array([op.theta + 0.03, op.omega + 15, op.delta + 0.02]), V, 0.0, 0.0,
+                      -P["mass"] * P["g"], iterations=12)
+    assert res < 1e-9
+    ref = trim(op.theta, P)
+    assert x[0] == pytest.approx(op.theta, abs=2e-6)
+    assert x[1] == pytest.approx(ref.omega[0], rel=1e-5)
+    assert x[2] == pytest.approx(ref.delta[0], abs=2e-5)
+
+
+def test_trim_table_matches_the_brief() -> None:
+    t = TrimTable.build(P)
+    op = t.at(12.0)
+    assert math.degrees(op.theta) == pytest.approx(9.8, abs=1.0)
+    assert op.omega == pytest.approx(425, abs=5)
+    assert math.degrees(op.delta) == pytest.approx(-13.3, abs=1.5)
+    assert t.v_max > 30.0
+    assert t.feasible(12.0) and not t.feasible(t.v_max + 1.0)

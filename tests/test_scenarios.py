@@ -1,0 +1,144 @@
+"""The four closed-loop scenarios fly through the FMU with figures that mean flight, and the
+transition is robust to +-20 % on mass, inertia, kf and Cd0 (controller designed on the nominal
+vehicle, the FMU flying the perturbed one)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tailsitter_fmu import scenarios
+from tailsitter_fmu.parameters import default_parameters
+from tailsitter_fmu.simulation import read_result
+from tailsitter_fmu.variables import INPUTS, OUTPUTS
+
+P = default_parameters()
+# "No actuator pinned at a limit for long": a controller that rides a limit for more than half a
+# second has lost the authority it was designed with (deadstick excepted: the cut is the point).
+MAX_SATURATION = 0.5
+
+
+@pytest.fixture(autouse=True, scope="module")
+def private_cache(tmp_path_factory: pytest.TempPathFactory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
+    yield
+    mp.undo()
+
+
+_RESULTS: dict[str, scenarios.ScenarioResult] = {}
+
+
+def flown(name: str, unpacked) -> scenarios.ScenarioResult:
+    if name not in _RESULTS:
+        _RESULTS[name] = scenarios.run(scenarios.load(name), fmu=unpacked)
+    return _RESULTS[name]
+
+
+@pytest.mark.parametrize("name", scenarios.KINDS)
+def test_every_scenario_records_every_output_and_input(name, unpacked) -> None:
+    r = flown(name, unpacked).result
+    assert r.dtype.names == ("time", *OUTPUTS, *INPUTS)
+    assert np.all(np.isfinite(r.view((float, len(r.dtype.names)))))
+    assert np.allclose(np.diff(r["time"]), 0.01)
+
+
+def test_hover_holds_position_through_a_5_m_s_gust(unpacked) -> None:
+    res = flown("hover", unpacked)
+    m, r = res.metrics, res.result
+    assert res.scenario.gust.speed == 5.0
+    assert r["wind_n"].min() == pytest.approx(-5.0)  # the gust really blew, from ahead (north)
+    assert r["airspeed"].max() > 4.5
+    # 1 m peak: a metre of drift for a 5 m/s gust (as strong as 40 % of the cruise speed) on a 0.44 kg
+    # vehicle is the bound a user would accept in hover; 0.1 m at the end: the integrator removed it.
+    assert m["peak_position_error"] < 1.0
+    assert m["final_position_error"] < 0.1
+    assert m["max_altitude_error"] < 0.5
+    assert m["min_pitch_deg"] < 60.0  # it leaned into the wind (phi-trim at 5 m/s: ~44.5 deg)
+    assert m["longest_saturation"] < MAX_SATURATION
+
+
+def test_transition_to_cruise_and_back(unpacked) -> None:
+    res = flown("transition", unpacked)
+    m, r, sc = res.metrics, res.result, res.scenario
+    # complete: within 0.5 m/s of the cruise speed within the 8 s ramp plus 2 s
+    assert m["transition_time"] < sc.spec.accel_time + 2.0
+    # cruise: holds speed and altitude (|V - 12| < 0.5 m/s, |altitude error| < 1 m)
+    assert m["cruise_speed_error"] < 0.5
+    assert m["cruise_altitude_error"] < 1.0
+    assert m["cruise_pitch_deg"] == pytest.approx(9.8, abs=1.5)  # the phi-trim pitch at 12 m/s
+    # back in hover at the end: on the reference point within 0.3 m, still, nose up
+    assert m["final_position_error"] < 0.3
+    assert m["final_speed"] < 0.1
+    assert m["final_pitch_deg"] > 85.0
+    assert m["back_transition_time"] < sc.spec.decel_time + 4.0
+    # the reference was followed all along, not only at the end
+    assert m["max_position_error"] < 1.0
+    assert m["longest_saturation"] < MAX_SATURATION
+    assert r["pitch"].min() < math.radians(15) and r["pitch"][0] == pytest.approx(math.pi / 2)
+
+
+def test_coordinated_climbing_turn(unpacked) -> None:
+    res = flown("turn", unpacked)
+    m = res.metrics
+    assert m["heading_change_deg"] == pytest.approx(m["heading_change_requested_deg"], abs=5.0)
+    assert m["altitude_gained"] == pytest.approx(m["altitude_requested"], abs=1.0)
+    assert m["altitude_requested"] > 5.0
+    # coordinated: sideslip below 3 deg while banking ~20 deg
+    assert m["max_sideslip_deg"] < 3.0
+    assert m["max_bank_deg"] > 10.0
+    assert m["max_speed_error"] < 1.0
+    assert m["max_position_error"] < 1.0
+    assert m["longest_saturation"] < MAX_SATURATION
+    # lateral dynamics exercised: the vehicle really went around (east excursion ~ the turn diameter)
+    r = res.result
+    assert r["pos_e"].max() > 20.0
+
+
+def test_deadstick_falls_to_the_terminal_state_of_lemma_III_1(unpacked) -> None:
+    res = flown("deadstick", unpacked)
+    m, r = res.metrics, res.result
+    vt = math.sqrt(2 * P["mass"] * P["g"] / (P["rho"] * P["wing_area"] * P["Cd0"]))
+    assert vt == pytest.approx(28.2, abs=0.05)
+    assert m["terminal_speed"] == pytest.approx(vt, rel=0.01)
+    assert m["final_vel_d"] == pytest.approx(vt, rel=0.01)  # straight down
+    assert m["final_pitch_deg"] < -85.0  # nose down
+    cut = r["time"] >= res.scenario.spec.cut_time
+    assert np.all(r["omega1"][cut] == 0) and np.all(r["delta1"][cut] == 0)
+    assert m["longest_saturation"] < MAX_SATURATION  # before the cut
+
+
+def test_cli_writes_the_csv_and_a_summary(unpacked, fmu_path, tmp_path, capsys) -> None:
+    from tailsitter_fmu.cli import main
+
+    out = tmp_path / "hover.csv"
+    sc = tmp_path / "short.toml"
+    sc.write_text('[scenario]\nkind = "hover"\n[hover]\nduration = 6.0\n[gust]\nspeed = 3.0\nhold = 1.0\n')
+    assert main(["simulate", str(sc), "--out", str(out), "--fmu", str(fmu_path), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "peak position error" in text and "wrote" in text
+    r = read_result(out)
+    assert r.size == 601 and set(OUTPUTS + INPUTS) <= set(r.dtype.names)
+    assert r["wind_n"].min() == pytest.approx(-3.0)
+
+
+ROBUST = [(k, f) for k in ("mass", "inertia", "kf", "Cd0") for f in (0.8, 1.2)]
+
+
+@pytest.mark.parametrize("what,factor", ROBUST, ids=[f"{k}x{f}" for k, f in ROBUST])
+def test_transition_is_robust_to_20_percent_model_error(what, factor, unpacked) -> None:
+    keys = ("Jxx", "Jyy", "Jzz") if what == "inertia" else (what,)
+    sim = {k: P[k] * factor for k in keys}
+    res = scenarios.run(scenarios.load("transition"), fmu=unpacked, params=sim, design_params={})
+    assert res.params["mass"] == P["mass"] * (factor if what == "mass" else 1.0)  # the FMU flew the perturbed one
+    m = res.metrics
+    # same bounds as nominal: the integrators absorb the trim mismatch
+    assert m["transition_time"] < 10.0
+    assert m["cruise_speed_error"] < 0.5
+    assert m["cruise_altitude_error"] < 1.0
+    assert m["final_position_error"] < 0.3
+    assert m["final_pitch_deg"] > 85.0
+    assert m["max_position_error"] < 1.0
+    assert m["longest_saturation"] < MAX_SATURATION
