@@ -50,6 +50,7 @@ MAX_STEP = 0.05  # s: the controller is designed for fast sampling
 MAX_STEPS = 2_000_000
 MAX_GUST = 10.0  # m/s: beyond this a "gust" on a 0.44 kg vehicle is not a request we can honour
 MAX_CLIMB_RATE = 5.0  # m/s
+MAX_TAILWIND = 2.0  # m/s of air from behind (backward flight): beyond it the controller is not designed to fly
 MAX_BANK_DEG = 45.0
 PROGRESS_AFTER = 5.0  # s of simulated time: show a progress bar for longer runs
 
@@ -339,6 +340,15 @@ def validate(sc: Scenario, params: Mapping[str, float] | None = None) -> tuple[P
         if bank > MAX_BANK_DEG:
             raise ScenarioError(f"{sc.source}: [turn] turn_rate_deg = {s.turn_rate_deg:g} at {s.speed:g} m/s needs a "
                                 f"bank of {bank:.0f} deg (at most {MAX_BANK_DEG:g})")
+    pl = plan(sc, table)
+    c, sn = np.cos(pl.yaw), np.sin(pl.yaw)
+    air = pl.vel - pl.wind
+    along = c * air[:, 0] + sn * air[:, 1]
+    if along.min() < -MAX_TAILWIND:
+        k = int(np.argmin(along))
+        raise ScenarioError(f"{sc.source}: at t = {pl.t[k]:.2f} s the air would come from behind at "
+                            f"{-along[k]:.2f} m/s (more than {MAX_TAILWIND:g} m/s): this controller flies with the "
+                            "belly into the wind only; turn heading_deg (or the gust's from_deg) into the wind")
     if speed_needed(sc) > table.V[-1]:
         raise ScenarioError(f"{sc.source}: speed {speed_needed(sc):.2f} m/s (with the gust) is beyond the "
                             f"phi-trim envelope ({table.V[-1]:.2f} m/s)")

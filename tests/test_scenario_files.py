@@ -57,6 +57,7 @@ BAD: dict[str, tuple[str, str]] = {
     "no kind": ("[scenario]\nstep = 0.01\n", "has no kind"),
     "no scenario table": ("[transition]\ncruise_speed = 12.0\n", "missing table [scenario]"),
     "bank too steep": ('[scenario]\nkind = "turn"\n[turn]\nturn_rate_deg = 80.0\n', "needs a bank of"),
+    "tail gust in hover": ('[scenario]\nkind = "hover"\n[gust]\nspeed = 5.0\nfrom_deg = 180.0\n', "the air would come from behind at 5.00 m/s"),
     "too long": ('[scenario]\nkind = "hover"\n[hover]\nduration = 1e6\n', "total duration"),
     "bad TOML": ('[scenario\nkind = "hover"\n', "is not valid TOML"),
 }
