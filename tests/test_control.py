@@ -10,7 +10,7 @@ import pytest
 
 from tailsitter_fmu import control
 from tailsitter_fmu.control import ForceTrim, TrimTable, Weights, augmented, build_schedule, lqr
-from tailsitter_fmu.linearize import (NX, STATE_NAMES, OperatingPoint, euler_from_quat, linearize, quat_exp,
+from tailsitter_fmu.linearize import (STATE_NAMES, OperatingPoint, euler_from_quat, linearize, quat_exp,
                                       quat_from_euler, quat_log, quat_mul)
 from tailsitter_fmu.parameters import default_parameters, hover_omega
 from tailsitter_fmu.trim import trim
