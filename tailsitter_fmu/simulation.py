@@ -158,6 +158,57 @@ class Instance:
         self.slave = None
 
 
+class FastIO:
+    """The controller loop's fast path: set inputs, fmi2DoStep, get outputs with arrays allocated once.
+
+    Writes ``u`` (in the order of ``inputs``), call ``exchange(h)``, read ``y`` (in the order of
+    ``outputs``).  The same FMI calls as ``Instance.set/step/get`` without FMPy's per-call wrapping
+    and allocation (about 4 x less Python time per step; bench/README.md).
+    """
+
+    def __init__(self, inst: Instance, inputs: Iterable[str], outputs: Iterable[str]) -> None:
+        import ctypes as C
+
+        self.inst = inst
+        self.inputs = tuple(inputs)
+        self.outputs = tuple(outputs)
+        bad = [n for n in self.inputs if BY_NAME.get(n) is None or BY_NAME[n].causality != "input"]
+        if bad:
+            raise KeyError(f"not FMU inputs: {', '.join(bad)}")
+        f = inst.slave._functions
+        self._set, self._step, self._get = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"]
+        self._c = inst.slave.component
+        self._in_vr = (C.c_uint * len(self.inputs))(*[inst.fmu.vr[n] for n in self.inputs])
+        self._out_vr = (C.c_uint * len(self.outputs))(*[inst.fmu.vr[n] for n in self.outputs])
+        self.u = np.zeros(len(self.inputs))
+        self.y = np.zeros(len(self.outputs))
+        self._u_p = self.u.ctypes.data_as(C.POINTER(C.c_double))
+        self._y_p = self.y.ctypes.data_as(C.POINTER(C.c_double))
+        self._nu, self._ny = len(self.inputs), len(self.outputs)
+
+    def _fail(self, fn: str, n_log: int) -> None:
+        lines = "; ".join(m for _, _, m in self.inst.log[n_log:]) or "no log message"
+        raise FMUError(f"{fn} failed: {lines}")
+
+    def read(self) -> np.ndarray:
+        n = len(self.inst.log)
+        if self._get(self._c, self._out_vr, self._ny, self._y_p) > 1:
+            self._fail("fmi2GetReal", n)
+        return self.y
+
+    def exchange(self, h: float) -> np.ndarray:
+        """Set ``u``, step ``h`` from the instance's time, read and return ``y``."""
+        n = len(self.inst.log)
+        if self._set(self._c, self._in_vr, self._nu, self._u_p) > 1:
+            self._fail("fmi2SetReal", n)
+        if self._step(self._c, self.inst.time, h, 1) > 1:
+            self._fail("fmi2DoStep", n)
+        self.inst.time += h
+        if self._get(self._c, self._out_vr, self._ny, self._y_p) > 1:
+            self._fail("fmi2GetReal", n)
+        return self.y
+
+
 RECORD_DEFAULT: tuple[str, ...] = OUTPUTS + INPUTS
 
 
@@ -184,24 +235,39 @@ def simulate(fmu: str | Path | Unpacked, stop_time: float, step: float = 0.01,
     n = int(round(stop_time / step))
     if abs(n * step - stop_time) > 1e-9 * max(1.0, stop_time):
         raise ValueError(f"stop_time = {stop_time} is not a whole number of steps of {step}")
-    out = np.zeros(n + 1, dtype=[("time", float)] + [(r, float) for r in record])
+    unknown = [r for r in record if r not in BY_NAME or BY_NAME[r].causality not in ("input", "output", "local")]
+    if unknown:
+        raise KeyError(f"cannot record {', '.join(unknown)}: not FMU inputs, outputs or derivatives")
+    if inputs is not None and not callable(inputs):
+        bad = [k for k in inputs if k not in INPUTS]
+        if bad:
+            raise KeyError(f"not FMU inputs: {', '.join(bad)}")
     inst = Instance(unpacked, params=dict(params or {}), tolerance=tolerance)
     try:
+        observed = [r for r in record if BY_NAME[r].causality != "input"]
+        io = FastIO(inst, INPUTS, observed)
+        u = io.u
+        if inputs is not None and not callable(inputs):
+            inst.set(**inputs)
+        u[:] = inst.get(INPUTS)
+        y = io.read()
+        in_idx = {name: i for i, name in enumerate(INPUTS)}
+        # columns of the result: time, then record; filled row by row from y (outputs) and u (inputs)
+        data = np.empty((n + 1, 1 + len(record)))
+        data[:, 0] = np.arange(n + 1) * step
+        out_cols = np.array([1 + j for j, r in enumerate(record) if r not in in_idx], dtype=int)
+        in_cols = np.array([1 + j for j, r in enumerate(record) if r in in_idx], dtype=int)
+        in_src = np.array([in_idx[r] for r in record if r in in_idx], dtype=int)
         bar = _progress(n) if progress else None
-        observed = [r for r in record if BY_NAME[r].causality == "output"]
         for k in range(n + 1):
-            t = k * step
             if callable(inputs):
-                u = inputs(t, inst.get_dict(observed))
-                if u:
-                    inst.set(**u)
-            elif inputs and k == 0:
-                inst.set(**inputs)
-            row = inst.get(record)
-            out[k] = (t, *row)
+                values = inputs(k * step, dict(zip(observed, y.tolist())))
+                for name, value in (values or {}).items():
+                    u[in_idx[name]] = value
+            data[k, out_cols] = y
+            data[k, in_cols] = u[in_src]   # the inputs applied over the step that starts at t
             if k < n:
-                inst.time = t
-                inst.step(step)
+                y = io.exchange(step)
             if bar is not None:
                 bar.update(1)
         if bar is not None:
@@ -210,6 +276,9 @@ def simulate(fmu: str | Path | Unpacked, stop_time: float, step: float = 0.01,
         inst.close()
         if owns:
             unpacked.close()
+    out = np.empty(n + 1, dtype=[("time", float)] + [(r, float) for r in record])
+    for j, name in enumerate(out.dtype.names):
+        out[name] = data[:, j]
     return out
 
 
