@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -137,16 +138,25 @@ def test_closed_loop_is_stable_at_every_scheduling_point(schedule) -> None:
             assert np.linalg.eigvals(A - B @ schedule.gains(Vm)).real.max() < 0
 
 
-def test_schedule_is_cached(unpacked, schedule, tmp_path) -> None:
-    """Seconds, not minutes; the second time from memory; on disk only under the cache dir."""
+def test_schedule_is_cached(unpacked, schedule, tmp_path, monkeypatch) -> None:
+    """Seconds, not minutes; the second time without touching the FMU (memory cache); on disk only
+    under the cache dir."""
     schedule, seconds = schedule
     assert seconds < 60
-    t = time.perf_counter()
+    import tailsitter_fmu.linearize as lin_mod
+
+    def refuse(*a, **k):
+        raise AssertionError("the cached schedule instantiated the FMU again")
+
+    monkeypatch.setattr(lin_mod, "Instance", refuse)
     again = build_schedule(unpacked, P, 20.0)
-    assert time.perf_counter() - t < 1.0
     assert np.array_equal(again.K, schedule.K)
+    control._MEMORY.clear()  # the disk cache alone
+    again = build_schedule(unpacked, P, 20.0)
+    assert np.allclose(again.K, schedule.K, rtol=0, atol=0)
     assert list(control._cache_dir().glob("*.npz"))
     assert str(control._cache_dir()).startswith(str(tmp_path.parent.parent))  # the test's temp cache
+    assert not list(Path(__file__).resolve().parent.parent.glob("**/*.npz"))  # nothing in the repo
 
 
 def test_lqr_rejects_an_unstabilisable_design(lin_hover) -> None:
