@@ -7,6 +7,7 @@ every step the four inputs are set, fmi2DoStep is called and the 13 state output
 tiers do exactly the same FMI calls, interleaved round-robin:
 
 * instance : tailsitter_fmu.simulation.Instance (set(**inputs), step(h), get(names))
+* fastio   : tailsitter_fmu.simulation.FastIO (the product's controller-loop path: arrays allocated once)
 * fmu2slave: FMPy's FMU2Slave methods (setReal, doStep, getReal: new ctypes arrays every call)
 * ctypes   : FMPy's ctypes function pointers with preallocated arrays (the floor of any Python loop)
 * c        : bench/fmu_raw.c, the same calls from C (io = 1)
@@ -37,7 +38,7 @@ from bench.fmu_bench import Drivers, prepare, run_fmu  # noqa: E402
 
 sys.path.insert(0, str(ROOT))
 from tailsitter_fmu.parameters import default_parameters, hover_omega  # noqa: E402
-from tailsitter_fmu.simulation import Instance, Unpacked, unpack  # noqa: E402
+from tailsitter_fmu.simulation import FastIO, Instance, Unpacked, unpack  # noqa: E402
 
 SIM_T = 60.0
 STEPS = (0.001, 0.005, 0.01)
@@ -62,6 +63,22 @@ def loop_instance(u: Unpacked, h: float, T: float = SIM_T) -> dict[str, float]:
             inst.set(**inputs)
             inst.step(h)
             inst.get(STATE)
+        c1, w1 = time.process_time(), time.perf_counter()
+    finally:
+        inst.close()
+    return {"wall_s": w1 - w0, "cpu_s": c1 - c0}
+
+
+def loop_fastio(u: Unpacked, h: float, T: float = SIM_T) -> dict[str, float]:
+    inputs = hover_inputs()
+    inst = Instance(u, tolerance=TOL)
+    io = FastIO(inst, INPUT_NAMES, STATE)
+    try:
+        n = int(round(T / h))
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            io.u[:] = [inputs[k] for k in INPUT_NAMES]
+            io.exchange(h)
         c1, w1 = time.process_time(), time.perf_counter()
     finally:
         inst.close()
@@ -139,7 +156,7 @@ def profile_instance(u: Unpacked, h: float = 0.01, T: float = 10.0, top: int = 1
     return out
 
 
-TIERS = ("instance", "fmu2slave", "ctypes", "c")
+TIERS = ("instance", "fastio", "fmu2slave", "ctypes", "c")
 
 
 def bench(u: Unpacked, d: Drivers, repeats: int, T: float = SIM_T) -> dict:
@@ -147,6 +164,7 @@ def bench(u: Unpacked, d: Drivers, repeats: int, T: float = SIM_T) -> dict:
     for h in STEPS:
         tag = f"{h * 1e3:g}ms"
         tasks[f"instance_{tag}"] = lambda h=h: loop_instance(u, h, T)
+        tasks[f"fastio_{tag}"] = lambda h=h: loop_fastio(u, h, T)
         tasks[f"fmu2slave_{tag}"] = lambda h=h: loop_fmu2slave(u, h, T)
         tasks[f"ctypes_{tag}"] = lambda h=h: loop_ctypes(u, h, T)
         tasks[f"c_{tag}"] = lambda h=h: loop_c(d, h, T)
@@ -176,6 +194,7 @@ def bench(u: Unpacked, d: Drivers, repeats: int, T: float = SIM_T) -> dict:
         out["steps"][tag] = entry
     rtf = out["steps"]["10ms"]["instance"]["rtf_wall"]["median"]
     out["meets_target_rtf_10ms_instance"] = rtf >= TARGET_RTF_10MS
+    out["meets_target_rtf_10ms_fastio"] = out["steps"]["10ms"]["fastio"]["rtf_wall"]["median"] >= TARGET_RTF_10MS
     out["meets_target_rtf_10ms_fmu2slave"] = out["steps"]["10ms"]["fmu2slave"]["rtf_wall"]["median"] >= TARGET_RTF_10MS
     out["profile_instance_10ms"] = profile_instance(u)
     return out

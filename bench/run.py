@@ -227,9 +227,9 @@ def summary_rows(report: dict) -> list[dict]:
     if b and b["status"] == "ok":
         r = b["result"]
         for tag, e in r["steps"].items():
-            for tier in ("instance", "fmu2slave", "ctypes", "c"):
+            for tier in ("instance", "fastio", "fmu2slave", "ctypes", "c"):
                 t = e[tier]
-                target = ">= 1000" if tag == "10ms" and tier in ("instance", "fmu2slave") else ""
+                target = ">= 1000" if tag == "10ms" and tier in ("instance", "fastio", "fmu2slave") else ""
                 met = t["rtf_wall"]["median"] >= 1000 if target else None
                 share = f", Python layer {100 * t['python_layer_share_cpu']:.0f} % of CPU" if tier != "c" else ""
                 share += f"; CPU-time RTF {t['rtf_cpu']['median']:,.0f} x, {t['us_per_step_cpu']:.1f} us/step"
