@@ -21,6 +21,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("study", help="study file (.toml)")
     p.add_argument("--out", required=True, metavar="DIR", help="results directory (created; resumed if it holds a journal)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="address of an existing Dask scheduler (tcp://host:8786)")
+    p.add_argument("--connect-timeout", type=float, default=15.0, metavar="SECONDS",
+                   help="how long to try to reach --scheduler (default 15)")
     p.add_argument("--workers", type=int, default=2, metavar="N",
                    help="workers of the local cluster (default 2; 0 = run in this process)")
     p.add_argument("--fmu", metavar="PATH", help="the FMU (default dist/TailSitter.fmu, built if missing)")
@@ -38,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
     from .study import StudyError, load_study
     from .sweep import SweepError, SweepInterrupted, run_study, summary_text
 
+    if not args.connect_timeout > 0:
+        raise UserError(f"--connect-timeout {args.connect_timeout} must be > 0")
     if args.workers < 0:
         raise UserError(f"--workers {args.workers} must be >= 0")
     if args.limit is not None and args.limit < 0:
@@ -65,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
         res = run_study(study, args.out, fmu=args.fmu, scheduler=args.scheduler, workers=args.workers,
                         resume=True if args.resume else None, retry_failed=args.retry_failed,
                         keep_trajectories=args.keep_trajectories, limit=args.limit,
-                        progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
+                        progress=not args.no_progress, connect_timeout=args.connect_timeout,
+                        log=lambda s: print(s, file=sys.stderr))
     except (StudyError, SweepError) as e:
         raise UserError(str(e)) from None
     except SweepInterrupted as e:

@@ -103,7 +103,8 @@ class _Lines:
             m = _HEADER.match(line)
             if m:
                 table = _split_key(m.group(1))
-                self.lines.setdefault(table, i)
+                for k in range(1, len(table) + 1):
+                    self.lines.setdefault(table[:k], i)
                 continue
             m = _ASSIGN.match(line)
             if m:
@@ -138,6 +139,10 @@ class FmuSpec:
     ``mode = "hold_trim"``: start at the level-flight trim at ``theta_deg`` and hold its inputs for
     ``duration`` s (drift from the ideal straight line measures the open-loop instability).
     ``mode = "deadstick"``: same start, propellers stopped, elevons held at the trim deflection.
+    ``trim_for = "run"``: the trim of each run's own vehicle (an exact equilibrium: only
+    ``pitch_offset_deg`` or the wind perturb it); ``"nominal"``: the trim of the nominal vehicle
+    (the study's [parameters]) flown by each run's perturbed vehicle, a model-mismatch study.
+    ``pitch_offset_deg``: initial pitch perturbation from the trim attitude (deg).
     A constant wind (``wind_n``, ``wind_e``, ``wind_d``, m/s) can be applied from t = 0.
     """
 
@@ -146,12 +151,15 @@ class FmuSpec:
     duration: float = 5.0
     step: float = 0.01
     branch: int = 0
+    trim_for: str = "run"
+    pitch_offset_deg: float = 0.0
     wind_n: float = 0.0
     wind_e: float = 0.0
     wind_d: float = 0.0
 
 
 FMU_MODES = ("hold_trim", "deadstick")
+FMU_TRIM_FOR = ("run", "nominal")
 
 
 @dataclass(frozen=True)
@@ -283,7 +291,7 @@ class FmuKind(Kind):
         "trim_airspeed": "airspeed of the starting trim point (m/s)",
     }
     default_figures = ("final_drift", "max_rate", "terminal_speed")
-    INPUTS = ("theta_deg", "duration", "wind_n", "wind_e", "wind_d")
+    INPUTS = ("theta_deg", "duration", "pitch_offset_deg", "wind_n", "wind_e", "wind_d")
 
     def inputs(self, spec: FmuSpec) -> dict[str, float]:
         return {k: float(getattr(spec, k)) for k in self.INPUTS}
@@ -292,6 +300,11 @@ class FmuKind(Kind):
         if spec.mode not in FMU_MODES:
             raise err(f"unknown mode {spec.mode!r}{_suggest(spec.mode, FMU_MODES)}; modes: {', '.join(FMU_MODES)}",
                       "fmu", "mode")
+        if spec.trim_for not in FMU_TRIM_FOR:
+            raise err(f"trim_for = {spec.trim_for!r} must be one of {', '.join(FMU_TRIM_FOR)}", "fmu", "trim_for")
+        if not abs(spec.pitch_offset_deg) <= 90.0:
+            raise err(f"pitch_offset_deg = {spec.pitch_offset_deg:g} must be within +-90 deg", "fmu",
+                      "pitch_offset_deg")
         for k in ("duration", "step"):
             if not getattr(spec, k) > 0:
                 raise err(f"{k} = {getattr(spec, k)!r} must be > 0", "fmu", k)
@@ -316,10 +329,10 @@ class FmuKind(Kind):
         spec, overrides, keep = task.spec, task.overrides, task.keep_trajectory
 
         th = math.radians(spec.theta_deg)
-        V, om, d = _trim_point(spec, overrides)
+        V, om, d = _trim_point(spec, task.nominal if spec.trim_for == "nominal" else overrides)
         p = dict(overrides)
         p.update(pos_n0=0.0, pos_e0=0.0, pos_d0=0.0, u0=V * math.cos(th), v0=0.0, w0=V * math.sin(th),
-                 p0=0.0, q0=0.0, r0=0.0, roll0=0.0, pitch0=th, yaw0=0.0)
+                 p0=0.0, q0=0.0, r0=0.0, roll0=0.0, pitch0=th + math.radians(spec.pitch_offset_deg), yaw0=0.0)
         w = 0.0 if spec.mode == "deadstick" else om
         inputs = {"omega1": -w, "omega2": w, "delta1": d, "delta2": d,
                   "wind_n": spec.wind_n, "wind_e": spec.wind_e, "wind_d": spec.wind_d}
@@ -717,7 +730,8 @@ class Study:
         try:
             check(nominal)
         except ParameterError as e:
-            raise err(f"the nominal vehicle is rejected: {e}", "parameters") from None
+            named = [k for k in self.parameters if re.search(rf"\b{re.escape(k)}\b", str(e))]
+            raise err(f"the nominal vehicle is rejected: {e}", "parameters", *named[:1]) from None
         # figures
         avail = impl.available_figures(self.computation)
         if not self.figures:

@@ -171,7 +171,8 @@ def execute(task: Task, blob: FmuBlob | None = None) -> dict:
     """
     t0 = time.perf_counter()
     impl = KINDS[task.kind]
-    out: dict[str, Any] = {"id": task.id, "index": task.index, "figures": {}, "error": None, "trajectory": None}
+    out: dict[str, Any] = {"id": task.id, "index": task.index, "figures": {f: None for f in task.figures},
+                           "error": None, "trajectory": None}
     try:
         fmu = worker_fmu(blob) if impl.needs_fmu else None
         res = impl.evaluate(task, fmu)
@@ -322,7 +323,8 @@ def _run_inprocess(tasks: Sequence[Task], blob: FmuBlob | None) -> Iterator[dict
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None = None, workers: int = 2, client: Any = None) -> Iterator[Any]:
+def dask_client(scheduler: str | None = None, workers: int = 2, client: Any = None,
+                connect_timeout: float = 15.0) -> Iterator[Any]:
     """A Dask client: ``client`` as given, one connected to ``scheduler``, or a new LocalCluster."""
     if client is not None:
         yield client
@@ -331,7 +333,7 @@ def dask_client(scheduler: str | None = None, workers: int = 2, client: Any = No
 
     if scheduler:
         try:
-            c = Client(scheduler, timeout="15s")
+            c = Client(scheduler, timeout=f"{connect_timeout}s")
         except (OSError, TimeoutError) as e:
             raise SweepError(f"cannot connect to the Dask scheduler {scheduler!r}: {e}") from None
         try:
@@ -339,7 +341,7 @@ def dask_client(scheduler: str | None = None, workers: int = 2, client: Any = No
         finally:
             c.close()
         return
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     c = Client(cluster)
     try:
@@ -402,7 +404,8 @@ def _run_dask(client: Any, tasks: Sequence[Task], blob: FmuBlob | None, fingerpr
             try:
                 d = fut.result()
             except Exception as e:  # the worker died, or the task could not be deserialised
-                d = {"id": t.id, "index": t.index, "status": "failed", "figures": {}, "trajectory": None,
+                d = {"id": t.id, "index": t.index, "status": "failed", "figures": {f: None for f in t.figures},
+                     "trajectory": None,
                      "error": f"task error on the cluster: {type(e).__name__}: {e}", "worker": "", "pid": 0,
                      "extractions": 0, "elapsed": 0.0}
             fut.release()
@@ -529,7 +532,8 @@ def _prepare_out(out: Path) -> None:
 def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = None, scheduler: str | None = None,
               workers: int = 2, client: Any = None, resume: bool | None = None, retry_failed: bool = False,
               keep_trajectories: bool = False, limit: int | None = None, progress: bool = False,
-              plot: bool = True, log: Callable[[str], None] | None = None) -> SweepResult:
+              plot: bool = True, connect_timeout: float = 15.0, log: Callable[[str], None] | None = None
+              ) -> SweepResult:
     """Run ``study`` and write its results directory; see the module doc.
 
     Where: ``client`` (a ``distributed.Client``), else ``scheduler`` (an address), else a new
@@ -580,7 +584,7 @@ def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = Non
         try:
             with contextlib.ExitStack() as stack:
                 if tasks and not (workers == 0 and scheduler is None and client is None):
-                    c = stack.enter_context(dask_client(scheduler, workers, client))
+                    c = stack.enter_context(dask_client(scheduler, workers, client, connect_timeout))
                     stream = _run_dask(c, tasks, blob, fingerprint, log)
                 else:
                     stream = _run_inprocess(tasks, blob)
