@@ -159,11 +159,11 @@ def _fmu_digest(fmu: Unpacked) -> str:
     return h.hexdigest()[:16]
 
 
-def _key(fmu_digest: str, params: Mapping[str, float], V: float) -> str:
+def _key(fmu_digest: str, params: Mapping[str, float], V: float, method: str) -> str:
     from .linearize import EPS_U, EPS_X, H_DEFAULT, TOL_DEFAULT
 
     text = (CACHE_VERSION + fmu_digest + repr(tuple(float(params[k]) for k in PARAMETERS)) + repr(float(V))
-            + repr((EPS_X.tolist(), EPS_U.tolist(), H_DEFAULT, TOL_DEFAULT)))
+            + repr((EPS_X.tolist(), EPS_U.tolist(), H_DEFAULT, TOL_DEFAULT)) + method)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -172,7 +172,8 @@ _MEMORY: dict[str, Linearization] = {}
 
 def cached_linearization(fmu: Unpacked, params: Mapping[str, float], op: OperatingPoint, digest: str,
                          disk: bool = True) -> Linearization:
-    key = _key(digest, params, op.V)
+    method = "directional" if fmu.provides_directional_derivative else "finite-differences"
+    key = _key(digest, params, op.V, method)
     if key in _MEMORY:
         return _MEMORY[key]
     path = _cache_dir() / f"{key}.npz"

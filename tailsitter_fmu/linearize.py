@@ -1,6 +1,11 @@
-"""Linearisation of the FMU about a phi-trim point, by finite differences through FMI calls only.
+"""Linearisation of the FMU about a phi-trim point, through FMI calls only.
 
-The FMU has no directional derivatives, so the Jacobians are measured: for each state, the FMU is
+Two methods, giving the same A and B (a test compares them):
+
+* ``directional`` (default when the FMU provides directional derivatives): the exact Jacobians of
+  the state derivatives with respect to the states and inputs, from fmi2GetDirectionalDerivative
+  at the trim state (one FMU instance, one call per column), mapped to the error state below.
+* ``finite-differences`` (any FMU): the Jacobians are measured: for each state, the FMU is
 instantiated at the trim state with that state perturbed by +-eps (through the initial-state
 parameters), stepped by a short ``h`` with a tight tolerance, and the perturbed state read back
 from its outputs (central differences).  The input columns reuse one instance through
@@ -186,9 +191,71 @@ def _measure(inst: Instance, op: OperatingPoint, u: np.ndarray, h: float) -> tup
     return x0, x1
 
 
+STATE_DERIVATIVES: tuple[str, ...] = tuple(f"der({n})" for n in STATE_OUTPUTS)
+
+
+def linearize_directional(fmu: Unpacked, params: Mapping[str, float], op: OperatingPoint) -> Linearization:
+    """A and B of the error model from the FMU's directional derivatives (exact, no step size).
+
+    With X the FMU's 13 states (STATE_OUTPUTS order) and x the 12-state error model:
+    X = X_trim + T_in x to first order (attitude: q = q_trim (x) (1, a/2)), and
+    x' = T_out X' (attitude: a' = 2 vec(q_trim* (x) q')), so A = T_out J_X T_in, B = T_out J_u.
+    """
+    q0 = op.quat
+    T_in = np.zeros((13, NX))
+    for k in range(3):
+        T_in[k, k] = 1.0            # position (NED, trim heading 0)
+        T_in[3 + k, 3 + k] = 1.0    # body velocity
+        T_in[10 + k, 9 + k] = 1.0   # rates
+        e = np.zeros(3)
+        e[k] = 0.5
+        T_in[6:10, 6 + k] = quat_mul(q0, np.concatenate([[0.0], e]))
+    T_out = np.zeros((NX, 13))
+    for k in range(3):
+        T_out[k, k] = 1.0
+        T_out[3 + k, 3 + k] = 1.0
+        T_out[9 + k, 10 + k] = 1.0
+    for j in range(4):              # a' = 2 vec(q0* (x) q'), linear in q'
+        dq = np.zeros(4)
+        dq[j] = 1.0
+        T_out[6:9, 6 + j] = 2.0 * quat_mul(quat_conj(q0), dq)[1:]
+    inst = _instance(fmu, params, initial_parameters(op, np.zeros(NX)), TOL_DEFAULT)
+    try:
+        inst.set(**dict(zip(INPUT_NAMES, op.inputs.tolist())))
+        unknown = [fmu.vr[n] for n in STATE_DERIVATIVES]
+        known_x = [fmu.vr[n] for n in STATE_OUTPUTS]
+        known_u = [fmu.vr[n] for n in INPUT_NAMES]
+        dd = inst.slave.getDirectionalDerivative
+        JX = np.array([dd(unknown, known_x, list(T_in[:, j])) for j in range(NX)]).T   # J_X T_in, by columns
+        Ju = np.array([dd(unknown, known_u, list(np.eye(NU)[j])) for j in range(NU)]).T
+        drift = T_out @ inst.get(STATE_DERIVATIVES)
+    finally:
+        inst.close()
+    drift[0:3] -= quat_to_dcm(q0) @ op.velocity_body   # the nominal motion along the flight path
+    return Linearization(op=op, A=T_out @ JX, B=T_out @ Ju, h=0.0, drift=drift)
+
+
 def linearize(fmu: Unpacked, params: Mapping[str, float], op: OperatingPoint, h: float = H_DEFAULT,
-              tol: float = TOL_DEFAULT, eps_x: np.ndarray = EPS_X, eps_u: np.ndarray = EPS_U) -> Linearization:
-    """A and B of the error model about ``op``, measured through the FMU (see the module doc)."""
+              tol: float = TOL_DEFAULT, eps_x: np.ndarray = EPS_X, eps_u: np.ndarray = EPS_U,
+              method: str = "auto") -> Linearization:
+    """A and B of the error model about ``op`` (see the module doc).
+
+    ``method``: "directional", "finite-differences", or "auto" (directional derivatives when the
+    FMU provides them and no finite-difference setting was asked for).
+    """
+    if method not in ("auto", "directional", "finite-differences"):
+        raise ValueError(f"method {method!r}: use 'auto', 'directional' or 'finite-differences'")
+    fd_asked = h != H_DEFAULT or eps_x is not EPS_X or eps_u is not EPS_U
+    if method == "directional" or (method == "auto" and fmu.provides_directional_derivative and not fd_asked):
+        if not fmu.provides_directional_derivative:
+            raise LinearizationError("this FMU does not provide directional derivatives")
+        return linearize_directional(fmu, params, op)
+    return linearize_fd(fmu, params, op, h, tol, eps_x, eps_u)
+
+
+def linearize_fd(fmu: Unpacked, params: Mapping[str, float], op: OperatingPoint, h: float = H_DEFAULT,
+                 tol: float = TOL_DEFAULT, eps_x: np.ndarray = EPS_X, eps_u: np.ndarray = EPS_U) -> Linearization:
+    """A and B of the error model about ``op``, measured by finite differences through the FMU."""
     u0 = op.inputs
     D0 = np.zeros((NX, NX))
     Dh = np.zeros((NX, NX))
@@ -242,5 +309,5 @@ def linearize(fmu: Unpacked, params: Mapping[str, float], op: OperatingPoint, h:
 
 
 __all__ = ["STATE_NAMES", "INPUT_NAMES", "STATE_OUTPUTS", "NX", "NU", "OperatingPoint", "Linearization",
-           "LinearizationError", "linearize", "error_state", "initial_parameters", "quat_mul", "quat_conj",
+           "LinearizationError", "linearize", "linearize_directional", "linearize_fd", "error_state", "initial_parameters", "quat_mul", "quat_conj",
            "quat_exp", "quat_log", "quat_from_euler", "quat_to_dcm", "euler_from_quat"]

@@ -66,6 +66,7 @@ class Unpacked:
     model_identifier: str
     vr: dict[str, int]
     types: dict[str, str]
+    provides_directional_derivative: bool = False
 
     def close(self) -> None:
         shutil.rmtree(self.directory, ignore_errors=True)
@@ -76,7 +77,8 @@ def unpack(fmu_path: str | Path) -> Unpacked:
     directory = extract(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     types = {v.name: v.type for v in md.modelVariables}
-    return Unpacked(Path(fmu_path), directory, md.guid, md.coSimulation.modelIdentifier, vr, types)
+    dd = bool(md.coSimulation.providesDirectionalDerivative)
+    return Unpacked(Path(fmu_path), directory, md.guid, md.coSimulation.modelIdentifier, vr, types, dd)
 
 
 @dataclass

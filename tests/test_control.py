@@ -190,3 +190,21 @@ def test_trim_table_matches_the_brief() -> None:
     assert math.degrees(op.delta) == pytest.approx(-13.3, abs=1.5)
     assert t.v_max > 30.0
     assert t.feasible(12.0) and not t.feasible(t.v_max + 1.0)
+
+
+@pytest.mark.parametrize("theta_deg", [90.0, 35.0, 10.0])
+def test_directional_and_finite_difference_linearisations_agree(unpacked, theta_deg: float) -> None:
+    """The exact Jacobians (complex-step directional derivatives inside the FMU) and the measured ones
+    (central differences of the step map) describe the same linear model; agreement to 1e-4 of the
+    largest entry is what the finite differences' O(eps^2) and solver errors allow."""
+    from tailsitter_fmu import linearize as L
+    from tailsitter_fmu.trim import trim
+
+    th = math.radians(theta_deg)
+    r = trim(np.array([th]), P)
+    op = L.OperatingPoint(theta=th, V=float(r.airspeed[0]), omega=float(r.omega[0]), delta=float(r.delta[0]))
+    a = L.linearize(unpacked, P, op, method="directional")
+    b = L.linearize(unpacked, P, op, method="finite-differences")
+    assert np.abs(a.A - b.A).max() < 1e-4 * np.abs(a.A).max()
+    assert np.abs(a.B - b.B).max() < 1e-4 * np.abs(a.B).max()
+    assert np.abs(a.drift).max() < 1e-9   # a phi-trim point is an equilibrium of the FMU
