@@ -23,7 +23,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--scheduler", metavar="ADDRESS", help="address of an existing Dask scheduler (tcp://host:8786)")
     p.add_argument("--connect-timeout", type=float, default=15.0, metavar="SECONDS",
                    help="how long to try to reach --scheduler (default 15)")
-    p.add_argument("--workers", type=int, default=2, metavar="N",
+    p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="workers of the local cluster (default 2; 0 = run in this process)")
     p.add_argument("--fmu", metavar="PATH", help="the FMU (default dist/TailSitter.fmu, built if missing)")
     p.add_argument("--resume", action="store_true", help="require a journal in DIR and continue it")
@@ -42,12 +42,14 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.connect_timeout > 0:
         raise UserError(f"--connect-timeout {args.connect_timeout} must be > 0")
+    if args.scheduler and args.workers is not None:
+        raise UserError("--workers applies to the local cluster; with --scheduler the cluster's workers are used")
+    if args.workers is None:
+        args.workers = 2
     if args.workers < 0:
         raise UserError(f"--workers {args.workers} must be >= 0")
     if args.limit is not None and args.limit < 0:
         raise UserError(f"--limit {args.limit} must be >= 0")
-    if args.scheduler and args.workers != 2:
-        raise UserError("--workers applies to the local cluster; with --scheduler the cluster's workers are used")
     try:
         study = load_study(args.study)
     except StudyError as e:

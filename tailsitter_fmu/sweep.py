@@ -355,9 +355,11 @@ def _ensure_package(client: Any, log: Callable[[str], None]) -> None:
     """Upload this package (zipped) to workers that cannot import it (a foreign cluster)."""
 
     def probe() -> bool:
-        import importlib.util
-
-        return importlib.util.find_spec("tailsitter_fmu.study") is not None
+        try:
+            import tailsitter_fmu.sweep  # noqa: F401
+        except ImportError:
+            return False
+        return True
 
     ok = client.run(probe)
     if all(ok.values()):
