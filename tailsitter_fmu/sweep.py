@@ -560,6 +560,8 @@ def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = Non
     out = Path(out_dir)
     if resume is False and (out / JOURNAL).exists():
         raise SweepError(f"{str(out)!r} already holds a sweep journal (resume it, or use another directory)")
+    if resume is True and not (out / JOURNAL).exists():
+        raise SweepError(f"nothing to resume: {str(out / JOURNAL)!r} does not exist")
     _prepare_out(out)
     header = {"journal": JOURNAL_MAGIC, "version": JOURNAL_VERSION, "study": study.name, "kind": study.kind,
               "fingerprint": fingerprint, "fmu_sha256": blob.sha256 if blob else None, "n_runs": len(plan),

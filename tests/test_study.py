@@ -234,6 +234,7 @@ def test_cli_user_errors(tmp_path, capsys):
     assert "not empty" in capsys.readouterr().err
     assert cli.main(["sweep", str(p), "--out", str(tmp_path / "o2"), "--workers", "0", "--resume"]) == 2
     assert "nothing to resume" in capsys.readouterr().err
+    assert not (tmp_path / "o2").exists()
     assert cli.main(["sweep", str(p), "--out", str(tmp_path / "o3"), "--keep-trajectories"]) == 2
     assert "no trajectories" in capsys.readouterr().err
 
@@ -277,3 +278,17 @@ def test_scenario_kind_runs_through_the_real_runner(fmu_path):
     assert rec.status == "ok", rec.error
     assert rec.figures["success"] == 1.0 and 0 < rec.figures["peak_omega"] <= NOMINAL["omega_max"]
     assert all(rec.figures[f] is not None for f in figs)
+
+
+def test_fmu_kind_deadstick_reaches_the_terminal_speed_of_lemma_III_1(fmu_path):
+    """The fmu kind end to end: a dead-stick fall from hover ends at sqrt(2 m g / (rho S Cd0))."""
+    from tailsitter_fmu.scenarios import terminal_speed
+    from tailsitter_fmu.sweep import run_serial
+
+    s = Study("ds", "fmu", FmuSpec(mode="deadstick", theta_deg=90.0, duration=30.0),
+              vary=(Vary.grid("mass", [0.438, 0.5]),), figures=("terminal_speed", "attitude_change_deg")).validate()
+    for rec in run_serial(s, fmu_path):
+        assert rec.status == "ok", rec.error
+        expected = terminal_speed({**NOMINAL, "mass": rec.values["mass"]})
+        assert rec.figures["terminal_speed"] == pytest.approx(expected, rel=1e-4)
+        assert rec.figures["attitude_change_deg"] == pytest.approx(180.0, abs=0.01)  # nose down
