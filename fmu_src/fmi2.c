@@ -67,6 +67,7 @@ typedef struct {
     ModelConst mc;
     ModelInputs in;
     SolverWork work;
+    struct SavedState *states;   /* FMU states handed out and not yet freed (freed with the instance) */
 } Instance;
 
 /* ---- logging (the message is never used as a format string) ------------------------------ */
@@ -272,6 +273,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return c;
 }
 
+struct SavedState;
+static void free_state(Instance *c, struct SavedState *s);
+
 static void release(Instance *c, void *p) {
     if (!p) return;
     if (c->free_mem) c->free_mem(p);
@@ -282,6 +286,7 @@ void fmi2FreeInstance(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     if (!c || c->magic != INSTANCE_MAGIC) return;
     c->magic = 0;
+    while (c->states) free_state(c, c->states);
     release(c, c->name);
     c->name = NULL;
     release(c, c);
@@ -478,8 +483,10 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 
 /* ---- FMU state: values, serialised with a layout version and a checksum -------------------- */
 
-typedef struct {
+typedef struct SavedState {
     uint32_t magic;
+    struct SavedState *next, *prev;   /* the instance's list of outstanding states (never serialised) */
+    const void *owner;                /* the instance that allocated it */
     FsmState state;
     double real[N_REAL];
     int integer[N_INTEGER];
@@ -490,6 +497,26 @@ typedef struct {
 } SavedState;
 
 #define SAVED_MAGIC 0x54535331u
+
+static SavedState *new_state(Instance *c) {
+    SavedState *s = c->alloc ? (SavedState *)c->alloc(1, sizeof *s) : (SavedState *)calloc(1, sizeof *s);
+    if (!s) return NULL;
+    memset(s, 0, sizeof *s);
+    s->magic = SAVED_MAGIC;
+    s->owner = c;
+    s->next = c->states;
+    if (c->states) c->states->prev = s;
+    c->states = s;
+    return s;
+}
+
+static void free_state(Instance *c, struct SavedState *s) {
+    if (s->prev) s->prev->next = s->next;
+    else c->states = s->next;
+    if (s->next) s->next->prev = s->prev;
+    s->magic = 0;
+    release(c, s);
+}
 static const char SER_TAG[8] = {'T', 'S', 'F', 'M', 'U', 'S', 'T', '1'};
 /* Layout: tag[8] | u32 N_REAL | u32 N_INTEGER | u32 NX | u32 state | u32 tolerance_defined |
  * u32 warned[4] | f64 real[N_REAL] | i32 integer[N_INTEGER] | f64 x[NX] | f64 time, start_time,
@@ -497,7 +524,6 @@ static const char SER_TAG[8] = {'T', 'S', 'F', 'M', 'U', 'S', 'T', '1'};
 #define SER_SIZE (8 + 4 * 9 + 8 * (size_t)N_REAL + 4 * (size_t)N_INTEGER + 8 * (size_t)NX + 8 * 4 + 8)
 
 static void save_to(const Instance *c, SavedState *s) {
-    s->magic = SAVED_MAGIC;
     s->state = c->state;
     memcpy(s->real, c->real, sizeof s->real);
     memcpy(s->integer, c->integer, sizeof s->integer);
@@ -534,12 +560,12 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     if (!c) return fmi2Error;
     if (!FMUstate) { LOG_ERROR_MSG(c, "fmi2GetFMUstate: FMUstate is NULL"); return fmi2Error; }
     SavedState *s = (SavedState *)*FMUstate;
-    if (s && s->magic != SAVED_MAGIC) {
-        LOG_ERROR_MSG(c, "fmi2GetFMUstate: *FMUstate is neither NULL nor a state of this FMU");
+    if (s && (s->magic != SAVED_MAGIC || s->owner != c)) {
+        LOG_ERROR_MSG(c, "fmi2GetFMUstate: *FMUstate is neither NULL nor a state of this instance");
         return fmi2Error;
     }
     if (!s) {
-        s = c->alloc ? (SavedState *)c->alloc(1, sizeof *s) : (SavedState *)calloc(1, sizeof *s);
+        s = new_state(c);
         if (!s) { LOG_ERROR_MSG(c, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
     }
     save_to(c, s);
@@ -570,12 +596,11 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     if (!FMUstate) { LOG_ERROR_MSG(c, "fmi2FreeFMUstate: FMUstate is NULL"); return fmi2Error; }
     SavedState *s = (SavedState *)*FMUstate;
     if (!s) return fmi2OK;
-    if (s->magic != SAVED_MAGIC) {
-        LOG_ERROR_MSG(c, "fmi2FreeFMUstate: *FMUstate is not a state of this FMU");
+    if (s->magic != SAVED_MAGIC || s->owner != c) {
+        LOG_ERROR_MSG(c, "fmi2FreeFMUstate: *FMUstate is not a state of this instance");
         return fmi2Error;
     }
-    s->magic = 0;
-    release(c, s);
+    free_state(c, s);
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -702,7 +727,6 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     }
     SavedState tmp;
     memset(&tmp, 0, sizeof tmp);
-    tmp.magic = SAVED_MAGIC;
     tmp.state = (FsmState)st;
     tmp.tolerance_defined = told ? 1 : 0;
     for (int i = 0; i < 4; i++) tmp.warned_saturation[i] = w[i] ? 1 : 0;
@@ -732,14 +756,18 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         return fmi2Error;
     }
     SavedState *s = (SavedState *)*FMUstate;
-    if (s && s->magic != SAVED_MAGIC) {
-        LOG_ERROR_MSG(c, "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of this FMU");
+    if (s && (s->magic != SAVED_MAGIC || s->owner != c)) {
+        LOG_ERROR_MSG(c, "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of this instance");
         return fmi2Error;
     }
     if (!s) {
-        s = c->alloc ? (SavedState *)c->alloc(1, sizeof *s) : (SavedState *)calloc(1, sizeof *s);
+        s = new_state(c);
         if (!s) { LOG_ERROR_MSG(c, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
     }
+    tmp.magic = SAVED_MAGIC;
+    tmp.owner = s->owner;
+    tmp.next = s->next;
+    tmp.prev = s->prev;
     *s = tmp;
     *FMUstate = s;
     return fmi2OK;

@@ -63,9 +63,6 @@ def test_negative_control_the_sanitizer_flags_catch_each_error_kind(tmp_path: Pa
     assert_clean(run_sanitized(exe, "clean"))
 
 
-@pytest.mark.xfail(strict=True, reason="fmi2FreeInstance does not release FMU states still held by the importer "
-                                       "(FMI 2.0 2.1.5: it frees all memory allocated by the FMU's functions); "
-                                       "reported to the fmu_src owner - remove this mark when fixed")
 def test_free_instance_releases_outstanding_fmu_states(sanitized) -> None:
     exe, so = sanitized
     proc = run_sanitized(exe, so, "orphan-state")
