@@ -3,7 +3,7 @@
 # compute the trim envelope, and open the viewer on both (serves until Ctrl-C).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-SKIP_CHROMIUM=1 bash scripts/setup.sh
+SKIP_APT=1 bash scripts/setup.sh
 mkdir -p out
 python3 build.py --out out/TailSitter.fmu
 python3 -c "from fmpy.validation import validate_fmu; p = validate_fmu('out/TailSitter.fmu'); print('fmpy.validate_fmu:', 'no message' if not p else p); raise SystemExit(1 if p else 0)"
