@@ -905,7 +905,7 @@ def _instance(unpacked, **params):
     return Instance(unpacked, params=params)
 
 
-@pytest.mark.xfail(strict=True, reason="dopri5_end_sliver: solver.c leaves a 1.07e-13 s sliver at the end of the "
+@pytest.mark.xfail(strict=True, raises=RuntimeError, reason="dopri5_end_sliver: solver.c leaves a 1.07e-13 s sliver at the end of the "
                                        "interval and fails its underflow guard 1e-14 max(1, |t|)")
 def test_known_deviation_adaptive_solver_end_of_interval_sliver(unpacked) -> None:
     inst = _instance(unpacked)
@@ -917,7 +917,7 @@ def test_known_deviation_adaptive_solver_end_of_interval_sliver(unpacked) -> Non
         inst.close()
 
 
-@pytest.mark.xfail(strict=True, reason="event_indicators_on_cs: fmi2GetEventIndicators returns fmi2OK on a "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="event_indicators_on_cs: fmi2GetEventIndicators returns fmi2OK on a "
                                        "Co-Simulation instance")
 def test_known_deviation_event_indicators_on_a_cs_instance(unpacked) -> None:
     from fmpy.fmi2 import FMU2Slave
@@ -935,7 +935,7 @@ def test_known_deviation_event_indicators_on_a_cs_instance(unpacked) -> None:
         s.freeInstance()
 
 
-@pytest.mark.xfail(strict=True, reason="a finite but absurd wind (1e200 m/s) is accepted and fmi2GetReal then "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="a finite but absurd wind (1e200 m/s) is accepted and fmi2GetReal then "
                                        "returns fmi2OK with non-finite airspeed/forces/moments")
 def test_known_deviation_absurd_finite_wind_gives_non_finite_outputs_with_status_ok(unpacked) -> None:
     import numpy as np
