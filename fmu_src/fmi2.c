@@ -370,6 +370,16 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         }
     }
     update_outputs(c);
+    for (size_t i = 0; i < nvr; i++) {
+        const double v = c->real[vr[i]];
+        if (!isfinite(v)) {   /* never a silent NaN: say which output and why */
+            LOG_ERROR_MSG(c, "fmi2GetReal: %s is not finite (%g): the state or the parameters are outside the "
+                             "model's range%s", REAL_NAMES[vr[i]], v,
+                          (c->state & (ST_INSTANTIATED | ST_INIT_MODE)) ? " (parameters are checked at "
+                                                                          "fmi2ExitInitializationMode)" : "");
+            return fmi2Error;
+        }
+    }
     for (size_t i = 0; i < nvr; i++) value[i] = c->real[vr[i]];
     return fmi2OK;
 }
@@ -432,6 +442,12 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         if (!isfinite(value[i])) {
             LOG_ERROR_MSG(c, "fmi2SetReal: %s = %g rejected: not a finite number (value kept at %g)",
                           REAL_NAMES[vr[i]], value[i], c->real[vr[i]]);
+            return fmi2Error;
+        }
+        if ((vr[i] == VR_wind_n || vr[i] == VR_wind_e || vr[i] == VR_wind_d) && !(fabs(value[i]) <= WIND_LIMIT)) {
+            LOG_ERROR_MSG(c, "fmi2SetReal: %s = %g rejected: beyond +-%g m/s, far outside the incompressible flow "
+                             "the model assumes (value kept at %g)", REAL_NAMES[vr[i]], value[i], WIND_LIMIT,
+                          c->real[vr[i]]);
             return fmi2Error;
         }
     }
@@ -952,6 +968,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[]
     Instance *c = check_call(comp, "fmi2GetEventIndicators", ST_INIT_MODE | ST_ME | ST_TERMINATED | ST_ERROR);
     if (!c) return fmi2Error;
     (void)eventIndicators;
+    if (!c->is_me) { LOG_ERROR_MSG(c, "fmi2GetEventIndicators: only for Model Exchange instances"); return fmi2Error; }
     if (ni != 0) {
         LOG_ERROR_MSG(c, "fmi2GetEventIndicators: ni = %zu but the model has no event indicators", ni);
         return fmi2Error;

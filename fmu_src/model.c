@@ -110,6 +110,20 @@ int model_check(const double *real, const int *integer, char *msg, size_t msg_le
             return 1;
         }
     }
+    static const struct { int vr; const char *name; double lim; const char *unit; } bounded[] = {
+        {VR_u0, "u0", SPEED_LIMIT, "m/s"}, {VR_v0, "v0", SPEED_LIMIT, "m/s"}, {VR_w0, "w0", SPEED_LIMIT, "m/s"},
+        {VR_p0, "p0", RATE_LIMIT, "rad/s"}, {VR_q0, "q0", RATE_LIMIT, "rad/s"}, {VR_r0, "r0", RATE_LIMIT, "rad/s"},
+        {VR_pos_n0, "pos_n0", POSITION_LIMIT, "m"}, {VR_pos_e0, "pos_e0", POSITION_LIMIT, "m"},
+        {VR_pos_d0, "pos_d0", POSITION_LIMIT, "m"},
+    };
+    for (size_t i = 0; i < sizeof bounded / sizeof bounded[0]; i++) {
+        double v = real[bounded[i].vr];
+        if (!(fabs(v) <= bounded[i].lim)) {
+            snprintf(msg, msg_len, "parameter %s = %.17g is beyond +-%g %s, outside the model's range", bounded[i].name,
+                     v, bounded[i].lim, bounded[i].unit);
+            return 1;
+        }
+    }
     if (!(real[VR_dry_area] <= real[VR_wing_area])) {
         snprintf(msg, msg_len, "parameter dry_area = %.17g exceeds wing_area = %.17g", real[VR_dry_area],
                  real[VR_wing_area]);

@@ -45,7 +45,11 @@ typedef struct {
 } ModelInputs;
 
 #define N_MODEL_INPUTS 7        /* omega1, omega2, delta1, delta2, wind_n, wind_e, wind_d */
-#define QUAT_RESTORE_RATE 1.0   /* 1/s, the restoring term of the quaternion kinematics (model_eqs.h) */
+#define QUAT_RESTORE_RATE 1.0
+#define WIND_LIMIT 1000.0        /* m/s: |wind_*| beyond this is refused (incompressible flow, Sec. III.A) */
+#define SPEED_LIMIT 1000.0       /* m/s: |u0|, |v0|, |w0| beyond this are refused */
+#define RATE_LIMIT 1000.0        /* rad/s: |p0|, |q0|, |r0| beyond this are refused */
+#define POSITION_LIMIT 1e9       /* m: |pos_*0| beyond this are refused */   /* 1/s, the restoring term of the quaternion kinematics (model_eqs.h) */
 
 /* Returns 0 if the parameters are acceptable; otherwise writes a message naming the parameter and
  * its value into msg and returns non-zero. */

@@ -40,8 +40,9 @@ int dopri5_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], double t0,
         int last = 0;
         double rem = t1 - t;
         double h_prop = h;   /* the controller's proposal before clipping to the interval end */
-        if (h >= rem * (1.0 - 1e-12)) { h = rem; last = 1; }
-        if (h < 1e-14 * fmax(1.0, fabs(t))) return SOLVER_STEP_UNDERFLOW;
+        /* Clip to the end, also when the step would leave a round-off sliver (absolute tolerance). */
+        if (h >= rem - 1e-12 * fmax(1.0, fabs(t1))) { h = rem; last = 1; }
+        if (!last && h < 1e-14 * fmax(1.0, fabs(t))) return SOLVER_STEP_UNDERFLOW;
         for (int i = 0; i < NX; i++) ys[i] = y[i] + h * A21 * k[0][i];
         f(ctx, ys, k[1]);
         for (int i = 0; i < NX; i++) ys[i] = y[i] + h * (A31 * k[0][i] + A32 * k[1][i]);

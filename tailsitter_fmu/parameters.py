@@ -23,6 +23,10 @@ Params = dict[str, float]
 POSITIVE = ("mass", "rho", "chord", "span", "wing_area", "prop_radius", "kf", "omega_max",
             "delta_max", "phi", "default_tolerance", "max_step", "fixed_step")
 NON_NEGATIVE = ("km", "Jpx", "Jpn", "dry_area", "g")
+# Initial-state magnitudes beyond which the FMU refuses the set (fmu_src/model.h): name -> (limit, unit).
+BOUNDED = {**{k: (1000.0, "m/s") for k in ("u0", "v0", "w0")}, **{k: (1000.0, "rad/s") for k in ("p0", "q0", "r0")},
+           **{k: (1e9, "m") for k in ("pos_n0", "pos_e0", "pos_d0")}}
+WIND_LIMIT = 1000.0  # m/s, |wind_*| beyond it is refused by fmi2SetReal
 
 
 class ParameterError(ValueError):
@@ -129,6 +133,9 @@ def check(p: Mapping[str, float]) -> None:
     for k in NON_NEGATIVE:
         if not p[k] >= 0.0:
             raise ParameterError(f"parameter {k!r} = {p[k]:.17g} must be >= 0")
+    for k, (lim, unit) in BOUNDED.items():
+        if not abs(p[k]) <= lim:
+            raise ParameterError(f"parameter {k!r} = {p[k]:.17g} is beyond +-{lim:g} {unit}, outside the model's range")
     if not p["dry_area"] <= p["wing_area"]:
         raise ParameterError(f"parameter 'dry_area' = {p['dry_area']:.17g} exceeds wing_area = {p['wing_area']:.17g}")
     if int(p["solver"]) not in (0, 1) or p["solver"] != int(p["solver"]):

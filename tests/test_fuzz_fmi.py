@@ -63,16 +63,9 @@ INITIAL_STATE = {"pos_n0", "pos_e0", "pos_d0", "u0", "v0", "w0", "p0", "q0", "r0
 
 # Deviations found by this fuzzer and reported to the fmu_src owner (docs/hardening.md): the
 # reference model accepts the FMU's current behaviour for these until they are fixed.
-KNOWN_DEVIATIONS = {
-    # fmi2GetEventIndicators(ni = 0) on a Co-Simulation instance in initialization mode or terminated
-    # returns fmi2OK (the other ME-only
-    # functions return fmi2Error with "only for Model Exchange instances").
-    "event_indicators_on_cs",
-    # The adaptive solver can leave a sliver of the communication interval shorter than its
-    # underflow guard 1e-14 max(1, |t|) and then fails with "step size underflow" (default
-    # parameters: doStep(0, 1), doStep(1, 5), doStep(6, 5) fails at t = 11 - 1.07e-13).
-    "dopri5_end_sliver",
-}
+KNOWN_DEVIATIONS: set[str] = set()   # all fixed: see the regression tests at the end of this file
+WIND_LIMIT = 1000.0                   # fmi2SetReal refuses |wind_*| beyond it (fmu_src/model.h)
+WIND = {"wind_n", "wind_e", "wind_d"}
 
 
 # ---- the C API through ctypes ---------------------------------------------------------------------
@@ -318,13 +311,15 @@ class Harness:
                     raise Violation(f"{m.name[v]} reads {x!r}, last accepted value {ref.real[v]!r}")
             outs = m.outputs
             vals = (c_double * len(outs))()
-            self.call("fmi2GetReal", {OK}, self.comp, arr(c_uint, outs), len(outs), vals)
-            # in initialization mode the parameters are not checked yet: invalid ones may give NaN
-            valid = ref.state != "init" or exit_expectation(m, ref) == {OK}
-            if not absurd(m, ref) and ref.state != "inst" and valid:
+            # in initialization mode the parameters are not checked yet: invalid ones may give
+            # non-finite outputs, which fmi2GetReal refuses with fmi2Error (never a silent NaN)
+            valid = ref.state not in ("inst", "init") or exit_expectation(m, ref) == {OK}
+            sane = not absurd(m, ref) and valid
+            s = self.call("fmi2GetReal", {OK} if sane else {OK, ERROR}, self.comp, arr(c_uint, outs), len(outs), vals)
+            if s == OK:
                 bad = [m.name[v] for v, x in zip(outs, vals) if not math.isfinite(x)]
                 if bad:
-                    raise Violation(f"non-finite outputs {bad} in state {ref.state}")
+                    raise Violation(f"non-finite outputs {bad} returned with fmi2OK in state {ref.state}")
             iv = (c_int * 1)()
             self.call("fmi2GetInteger", {OK}, self.comp, arr(c_uint, [1000]), 1, iv)
             if iv[0] != ref.integer[1000]:
@@ -448,6 +443,8 @@ class Harness:
                 return {ERROR}
             if not math.isfinite(x):
                 return {ERROR}
+            if self.model.name[v] in WIND and not abs(x) <= WIND_LIMIT:
+                return {ERROR}
         return {OK}
 
     def a_set_real(self, vrs: tuple, values: tuple, null_vr: bool, null_value: bool) -> None:
@@ -482,6 +479,10 @@ class Harness:
                 exp = {ERROR}
             elif kind == "Real":
                 exp = {ERROR} if any(v not in self.model.causality for v in vrs) else {OK}
+                computed = any(self.model.causality.get(v) in ("output", "local") for v in vrs)
+                valid = self.ref.state not in ("inst", "init") or exit_expectation(self.model, self.ref) == {OK}
+                if exp == {OK} and computed and (absurd(self.model, self.ref) or not valid):
+                    exp = {OK, ERROR}   # non-finite outputs are refused, never returned
             elif kind == "Integer":
                 exp = {ERROR} if any(v != 1000 for v in vrs) else {OK}
             else:
@@ -897,7 +898,7 @@ def test_fuzz_fmi_api_in_a_subprocess(unpacked, tmp_path) -> None:
     assert "examples" in proc.stdout
 
 
-# ---- reproducers of the deviations the fuzzer found (reported; remove the xfail when fixed) -------
+# ---- regression tests of the deviations the fuzzer found (fixed in fmu_src) -------------------------
 
 def _instance(unpacked, **params):
     from tailsitter_fmu.simulation import Instance
@@ -905,39 +906,39 @@ def _instance(unpacked, **params):
     return Instance(unpacked, params=params)
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError, reason="dopri5_end_sliver: solver.c leaves a 1.07e-13 s sliver at the end of the "
-                                       "interval and fails its underflow guard 1e-14 max(1, |t|)")
-def test_known_deviation_adaptive_solver_end_of_interval_sliver(unpacked) -> None:
+def test_adaptive_solver_leaves_no_end_of_interval_sliver(unpacked) -> None:
+    """Was: an unclipped step ended 1.07e-13 s before t = 11 and the sliver failed the underflow guard."""
     inst = _instance(unpacked)
     try:
         inst.step(1.0)
         inst.step(5.0)
-        inst.step(5.0)   # fmi2Error "step size underflow" at t = 11 - 1.07e-13
+        inst.step(5.0)
+        assert inst.slave.getRealStatus(2) == 11.0   # fmi2LastSuccessfulTime
     finally:
         inst.close()
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="event_indicators_on_cs: fmi2GetEventIndicators returns fmi2OK on a "
-                                       "Co-Simulation instance")
-def test_known_deviation_event_indicators_on_a_cs_instance(unpacked) -> None:
+def test_event_indicators_refused_on_a_cs_instance(unpacked) -> None:
     from fmpy.fmi2 import FMU2Slave
 
+    from tailsitter_fmu.simulation import make_callbacks
+
+    log: list = []
     s = FMU2Slave(guid=unpacked.guid, unzipDirectory=unpacked.directory, modelIdentifier="TailSitter",
                   instanceName="cs")
-    s.instantiate()
+    s.instantiate(callbacks=make_callbacks(log))
     s.setupExperiment()
     s.enterInitializationMode()
     f = getattr(s.dll, "fmi2GetEventIndicators")
     f.argtypes, f.restype = [c_void_p, DBL, c_size_t], c_int
     try:
         assert f(s.component, None, 0) == ERROR
+        assert "only for Model Exchange instances" in log[-1][2]
     finally:
         s.freeInstance()
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="a finite but absurd wind (1e200 m/s) is accepted and fmi2GetReal then "
-                                       "returns fmi2OK with non-finite airspeed/forces/moments")
-def test_known_deviation_absurd_finite_wind_gives_non_finite_outputs_with_status_ok(unpacked) -> None:
+def test_absurd_wind_is_refused_and_non_finite_outputs_are_never_returned(unpacked) -> None:
     import numpy as np
 
     from tailsitter_fmu.simulation import FMUError
@@ -945,10 +946,19 @@ def test_known_deviation_absurd_finite_wind_gives_non_finite_outputs_with_status
 
     inst = _instance(unpacked)
     try:
-        try:
+        with pytest.raises(FMUError, match="wind_n = 1e[+]200 rejected: beyond"):
             inst.set(wind_n=1e200)
-        except FMUError:
-            return  # rejected at the boundary: fixed
+        inst.set(wind_n=999.0)   # within the limit: accepted, outputs finite
         assert np.isfinite(inst.get(OUTPUTS)).all()
+    finally:
+        inst.close()
+    with pytest.raises(FMUError, match="u0 = 1e[+]?308 is beyond"):
+        _instance(unpacked, u0=1e308)
+    # a vehicle parameter that passes every check but makes the outputs overflow: refused on read
+    inst = _instance(unpacked, wing_area=1e300, rho=1e300)
+    try:
+        inst.set(wind_n=10.0)
+        with pytest.raises(FMUError, match="is not finite"):
+            inst.get(["F_x"])
     finally:
         inst.close()
