@@ -51,7 +51,7 @@ def default_fmu() -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .cli_trim import probe_writable
+    from .files import check_writable
     from .scenarios import FlightError, ScenarioError, load, run as run_scenario, validate
 
     try:
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         validate(sc, extra)
     except (ScenarioError, ParameterError) as e:
         raise UserError(str(e)) from None
-    out = probe_writable(args.out)
+    out = check_writable(args.out)
     fmu = Path(args.fmu) if args.fmu else default_fmu()
     if not fmu.is_file():
         raise UserError(f"FMU {str(fmu)!r} does not exist")

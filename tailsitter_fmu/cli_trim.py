@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 
 import numpy as np
@@ -47,9 +45,9 @@ def run(args: argparse.Namespace) -> int:
         theta = theta_grid(args.theta_min, args.theta_max, args.n)
     except TrimInputError as e:
         raise UserError(str(e)) from None
-    out = probe_writable(args.out)
+    out = check_writable(args.out)
     if args.plot:
-        plot = probe_writable(args.plot)
+        plot = check_writable(args.plot)
         if plot.resolve() == out.resolve():
             raise UserError(f"--plot and --out are the same file {str(out)!r}")
     result = trim(theta, params)
@@ -66,23 +64,6 @@ def run(args: argparse.Namespace) -> int:
     print(summary(result, params, args.theta_min, args.theta_max))
     print(f"wrote {out}" + (f" and {args.plot}" if args.plot else ""))
     return 0
-
-
-def probe_writable(path: str) -> "os.PathLike[str]":
-    """check_writable, then really create (and remove) a temporary file beside ``path``.
-
-    os.access alone is not enough (e.g. /proc reports writable to root); this fails before any
-    computation with the same error the atomic write would meet.
-    """
-    p = check_writable(path)
-    parent = p.parent if str(p.parent) else "."
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=parent)
-    except OSError as e:
-        raise OutputPathError(f"cannot create files in {str(parent)!r} for {str(p)!r}: {e.strerror}") from None
-    os.close(fd)
-    os.unlink(tmp)
-    return p
 
 
 def summary(result: TrimResult, params: Mapping[str, float], theta_min_deg: float, theta_max_deg: float) -> str:

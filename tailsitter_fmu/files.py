@@ -37,36 +37,35 @@ def check_writable(path: str | Path) -> Path:
 
 
 @contextmanager
+def _replacing(path: str | Path, suffix: str) -> Iterator[tuple[int, Path, Path]]:
+    """A temporary file beside ``path`` (fd, temp path, final path) that replaces ``path`` on success
+    and is removed on any exception, leaving ``path`` as it was."""
+    p = check_writable(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent if str(p.parent) else ".")
+    try:
+        yield fd, Path(tmp), p
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+@contextmanager
 def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` in one rename.
 
     On any exception the temporary file is removed and ``path`` is left as it was.
     """
-    p = check_writable(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
-    try:
+    with _replacing(path, ".tmp") as (fd, _, _):
         with os.fdopen(fd, mode, **kwargs) as f:
             yield f
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp_path)`` (e.g. a savefig) and move the result onto ``path`` atomically."""
-    p = check_writable(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=p.suffix or ".tmp", dir=p.parent if str(p.parent) else ".")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with _replacing(path, Path(path).suffix or ".tmp") as (fd, tmp, _):
+        os.close(fd)
+        write(tmp)

@@ -20,7 +20,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.util import write_csv
 
 from .files import atomic_write
-from .parameters import Params, check
+from .parameters import check
 from .variables import BY_NAME, INPUTS, OUTPUTS, defaults
 
 LogEntry = tuple[int, str, str]  # (status, category, message)
