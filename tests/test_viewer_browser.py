@@ -21,6 +21,7 @@ from viewer.cli import load_geometry
 from viewer.envelope_view import trim_state
 from viewer.export import free_port
 from viewer.loading import load_envelope, load_trajectory
+from viewer.scene import from_scene
 from viewer.synthetic import envelope_rows, hover_to_cruise, write_csv, write_envelope_csv
 
 
@@ -57,7 +58,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ViewerApp, 
 
 def pose_is(app: ViewerApp, t: float) -> bool:
     s = app.sampler.state(t)
-    return bool(np.allclose(app.vehicle.frame.position, s.position, atol=1e-6)
+    return bool(np.allclose(from_scene(app.vehicle.frame.position), s.position, atol=1e-6)
                 and np.allclose(np.abs(np.dot(app.vehicle.frame.wxyz, s.wxyz)), 1.0, atol=1e-6))
 
 
@@ -78,7 +79,7 @@ def test_time_slider_moves_the_aircraft(live: tuple[ViewerApp, Any, Path], artif
     thumb.press("End")
     wait_for(lambda: abs(app.playback.time - app.traj.t1) < 1e-9, what="the slider End key to reach the server")
     wait_for(lambda: pose_is(app, app.traj.t1), what="the pose at the last sample")
-    assert np.allclose(app.vehicle.frame.position, app.sampler.pos_view[-1])
+    assert np.allclose(from_scene(app.vehicle.frame.position), app.sampler.pos_view[-1])
     thumb.press("Home")
     wait_for(lambda: pose_is(app, app.traj.t0), what="the pose at the first sample")
     # type a time into the slider's number box: the pose is the sample at that time
@@ -87,7 +88,7 @@ def test_time_slider_moves_the_aircraft(live: tuple[ViewerApp, Any, Path], artif
     box.press("Enter")
     i = int(np.argmin(np.abs(app.traj.time - 11.5)))
     wait_for(lambda: pose_is(app, float(app.traj.time[i])), what="the pose at t = 11.5 s")
-    assert np.allclose(app.vehicle.frame.position, app.sampler.pos_view[i])
+    assert np.allclose(from_scene(app.vehicle.frame.position), app.sampler.pos_view[i])
     assert not np.allclose(app.sampler.pos_view[i], app.sampler.pos_view[0])
     time.sleep(0.8)
     page.screenshot(path=str(artifacts_dir / "viewer_cruise.png"))
@@ -97,7 +98,7 @@ def test_play_advances_time_at_real_speed(live: tuple[ViewerApp, Any, Path]) -> 
     app, page, _ = live
     app.time_slider.value = 2.0
     wait_for(lambda: pose_is(app, 2.0), what="seek to 2 s")
-    p0 = app.vehicle.frame.position.copy()
+    p0 = from_scene(app.vehicle.frame.position)
     page.get_by_role("button", name="Play").click()
     wait_for(lambda: app.playback.playing, what="play to start")
     t_a, w_a = app.playback.time, time.perf_counter()
@@ -105,7 +106,7 @@ def test_play_advances_time_at_real_speed(live: tuple[ViewerApp, Any, Path]) -> 
     t_b, w_b = app.playback.time, time.perf_counter()
     rate = (t_b - t_a) / (w_b - w_a)
     assert 0.8 < rate < 1.2, f"x1 playback advanced {rate:.2f} s of data per s of wall time"
-    assert not np.allclose(app.vehicle.frame.position, p0)
+    assert not np.allclose(from_scene(app.vehicle.frame.position), p0)
     wait_for(lambda: abs(float(app.time_slider.value) - app.playback.time) < 0.5, what="slider follows playback")
     page.get_by_role("button", name="Pause").click()
     wait_for(lambda: not app.playback.playing, what="pause")

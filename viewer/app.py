@@ -16,7 +16,8 @@ from .export import build_html
 from .loading import Envelope, LoadError, Trajectory, parse_envelope, parse_trajectory
 from .playback import SPEEDS, Playback, TrajectorySampler
 from .plots import CursorPlot, series_config
-from .scene import VehicleGeometry, VehicleModel, add_flight_path, add_ground, add_lights, chase_offset, overview_camera
+from .scene import (WORLD, VehicleGeometry, VehicleModel, add_flight_path, add_ground, chase_offset, configure_client_camera,
+                    configure_world, overview_camera, to_scene)
 
 DEG = 180.0 / math.pi
 RPM = 60.0 / (2.0 * math.pi)
@@ -49,10 +50,8 @@ class ViewerApp:
         self._last_cursor = 0.0
         self.pose_updates = 0
         self.follow = True
-        server.scene.configure_environment_map(None)
-        server.scene.configure_default_lights(True, cast_shadow=False)
-        add_lights(server.scene)
-        self.vehicle = VehicleModel(server.scene, "/vehicle", geom)
+        self.world = configure_world(server)
+        self.vehicle = VehicleModel(server.scene, f"{WORLD}/vehicle", geom)
         self.path: viser.SceneNodeHandle | None = None
         self.ground: viser.SceneNodeHandle | None = None
         self.traj = traj
@@ -124,7 +123,7 @@ class ViewerApp:
         self.show_time(self.playback.time)
 
     def _set_scale(self, k: float) -> None:
-        self.vehicle.frame.scale = k
+        self.vehicle.set_display_scale(k)
         self.vehicle.arrow_scale = 0.06 * k
         self.show_time(self.playback.time)
 
@@ -145,8 +144,8 @@ class ViewerApp:
                     self.path.remove()
                 if self.ground is not None:
                     self.ground.remove()
-                self.ground = add_ground(self.server.scene, "/ground", pos)
-                self.path = add_flight_path(self.server.scene, "/path", pos)
+                self.ground = add_ground(self.server.scene, f"{WORLD}/ground", pos)
+                self.path = add_flight_path(self.server.scene, f"{WORLD}/path", pos)
             self._path_visible()
             dts = np.diff(traj.time)
             dts = dts[dts > 0]
@@ -170,8 +169,8 @@ class ViewerApp:
                                       f"({traj.duration:.2f} s), {len(traj.columns)} columns.{note}")
             self._build_plots()
             cam, look = self._home_camera()
-            self.server.initial_camera.position = tuple(cam)
-            self.server.initial_camera.look_at = tuple(look)
+            self.server.initial_camera.position = tuple(to_scene(cam))
+            self.server.initial_camera.look_at = tuple(to_scene(look))
             for c in self.server.get_clients().values():
                 self._reset_camera(c)
             self.show_time(traj.t0)
@@ -277,7 +276,7 @@ class ViewerApp:
     def _follow(self, pos: np.ndarray) -> None:
         for c in self.server.get_clients().values():
             try:
-                c.camera.position = np.asarray(c.camera.position) + (pos - np.asarray(c.camera.look_at))
+                c.camera.position = np.asarray(c.camera.position) + (to_scene(pos) - np.asarray(c.camera.look_at))
             except (AssertionError, ValueError):
                 pass  # client has not reported its camera yet
 
@@ -295,12 +294,13 @@ class ViewerApp:
         if client is None:
             return
         cam, look = self._home_camera()
-        client.camera.position = cam
-        client.camera.look_at = look
+        client.camera.position = to_scene(cam)
+        client.camera.look_at = to_scene(look)
         client.camera.up_direction = (0.0, 0.0, 1.0)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        pass  # the initial camera set on the server applies to new clients
+        # the initial camera set on the server applies to new clients; limits in scene units
+        configure_client_camera(client)
 
     # --- envelope ---------------------------------------------------------------------------------------
     def _on_envelope_toggle(self, on: bool) -> None:

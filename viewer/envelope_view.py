@@ -18,7 +18,7 @@ import viser
 from .frames import attitude_to_view, ned_to_view, quat_from_euler_zyx
 from .loading import Envelope
 from .plots import CursorPlot, series_config
-from .scene import VehicleGeometry, VehicleModel, VehicleState
+from .scene import WORLD, VehicleGeometry, VehicleModel, VehicleState
 
 FloatArray = npt.NDArray[np.float64]
 X_AXES = {"pitch theta (deg)": "theta_deg", "angle of attack alpha (deg)": "alpha_deg"}
@@ -48,7 +48,7 @@ class EnvelopeView:
         self.env: Envelope | None = None
         self._on_toggle = on_toggle
         self.position = np.array([0.0, 0.0, 3.0 * geom.size])
-        self.vehicle = VehicleModel(server.scene, "/trim", geom)
+        self.vehicle = VehicleModel(server.scene, f"{WORLD}/trim", geom)
         self.vehicle.set_visible(False)
         self._lock = threading.Lock()
         self._stop = threading.Event()

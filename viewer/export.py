@@ -16,7 +16,7 @@ from tailsitter_fmu.files import atomic_open
 
 from .loading import Trajectory
 from .playback import TrajectorySampler
-from .scene import VehicleGeometry, VehicleModel, add_flight_path, add_ground, add_lights, overview_camera
+from .scene import WORLD, VehicleGeometry, VehicleModel, add_flight_path, add_ground, configure_world, overview_camera, to_scene
 
 MAX_FRAMES = 6000
 
@@ -40,19 +40,18 @@ def build_html(traj: Trajectory, geom: VehicleGeometry, fps: float = 30.0, dark_
     dt = duration / (n_frames - 1) if n_frames > 1 else 0.0
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
-        server.scene.configure_environment_map(None)
-        add_lights(server.scene)
+        configure_world(server)
         pos = sampler.pos_view
         cam, look = overview_camera(pos, geom.size)
-        server.initial_camera.position = tuple(cam)
-        server.initial_camera.look_at = tuple(look)
-        add_ground(server.scene, "/ground", pos)
-        add_flight_path(server.scene, "/path", pos)
-        vehicle = VehicleModel(server.scene, "/vehicle", geom, animate_controls=sampler.has_inputs)
+        server.initial_camera.position = tuple(to_scene(cam))
+        server.initial_camera.look_at = tuple(to_scene(look))
+        add_ground(server.scene, f"{WORLD}/ground", pos)
+        add_flight_path(server.scene, f"{WORLD}/path", pos)
+        vehicle = VehicleModel(server.scene, f"{WORLD}/vehicle", geom, animate_controls=sampler.has_inputs)
         # the file opens on an overview of the whole track: enlarge the aircraft so it stays visible there
         extent = float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0)))
         k = display_scale(extent, geom.size)
-        vehicle.frame.scale = k
+        vehicle.set_display_scale(k)
         vehicle.arrow_scale *= k
         vehicle.update(sampler.state(traj.t0))
         rec = server.get_scene_serializer()
