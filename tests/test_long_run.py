@@ -10,6 +10,8 @@ communication step 0.1 s: 36 000 steps, 1.8 million RK4 substeps per run):
   1/2 m |v|^2 + 1/2 w.J w never increases over the hour (Theorem III.1: Phi positive definite makes
   the aerodynamics dissipative).
 
+* one hour of closed-loop hover under the LQR (scenario `hover`, adaptive solver, 20 ms steps).
+
 The figures are printed and written to test-artifacts/long_run.json (quoted in docs/hardening.md)."""
 
 from __future__ import annotations
@@ -119,3 +121,37 @@ def test_one_hour_without_gravity_or_thrust_only_dissipates_kinetic_energy(unpac
     assert ke[-1] < 1e-3 * ke[0]
     assert qerr < 1e-12
     assert wall < 30.0
+
+
+def test_one_hour_of_closed_loop_hover_under_the_controller(unpacked, artifacts_dir) -> None:
+    """One hour of the `hover` scenario (LQR through the FMU, 20 ms steps, the adaptive solver) with
+    its 5 m/s gust at the start: the quaternion stays unit, the vehicle returns to the hover point and
+    stays there, its mechanical energy stays put once the gust is over, outputs stay finite, and no
+    actuator sits at a limit. About 90 s of wall time."""
+    from tailsitter_fmu import scenarios
+
+    sc = scenarios.from_dict({"scenario": {"kind": "hover", "name": "hover-hour", "step": 0.02, "altitude": 50.0},
+                              "hover": {"duration": 3600.0},
+                              "gust": {"speed": 5.0, "start": 2.0, "rise": 1.0, "hold": 8.0, "fall": 1.0}})
+    res = scenarios.run(sc, unpacked)
+    r = res.result
+    assert r["time"][-1] == pytest.approx(3600.0)
+    assert all(np.isfinite(r[n]).all() for n in r.dtype.names)
+    q = np.sqrt(r["quat_w"] ** 2 + r["quat_x"] ** 2 + r["quat_y"] ** 2 + r["quat_z"] ** 2)
+    late = r["time"] > 60.0
+    pos_err = np.sqrt(r["pos_n"] ** 2 + r["pos_e"] ** 2 + (r["pos_d"] + 50.0) ** 2)
+    ke = 0.5 * P["mass"] * (r["u"] ** 2 + r["v"] ** 2 + r["w"] ** 2)
+    energy = ke - P["mass"] * P["g"] * r["pos_d"]
+    figures = {"max_quat_norm_error": float(np.max(np.abs(q - 1))),
+               "peak_position_error_m": float(pos_err.max()),
+               "position_error_after_60s_m": float(pos_err[late].max()),
+               "energy_drift_after_60s_J": float(np.ptp(energy[late])),
+               "max_speed_after_60s_mps": float(np.sqrt(2 * ke[late] / P["mass"]).max()),
+               "longest_saturation_s": float(res.metrics["longest_saturation"])}
+    record("closed_loop_hover_hour", figures, artifacts_dir)
+    assert figures["max_quat_norm_error"] < 1e-12
+    assert figures["peak_position_error_m"] < 1.0            # the gust itself (0.38 m nominally)
+    assert figures["position_error_after_60s_m"] < 1e-3      # back on the point and no drift over the hour
+    assert figures["max_speed_after_60s_mps"] < 1e-3
+    assert figures["energy_drift_after_60s_J"] < 1e-3        # m g dh for dh < 0.2 mm
+    assert figures["longest_saturation_s"] < 0.5

@@ -192,3 +192,50 @@ def test_wind_is_air_relative(unpacked) -> None:
     finally:
         a.close()
         b.close()
+
+
+def _energy_balance(unpacked, h: float, T: float = 2.0) -> tuple[float, float]:
+    """(Delta E, work of the aerodynamic and propulsive wrench) over a manoeuvre sampled at h.
+
+    E = 1/2 m |v|^2 + 1/2 w^T J w - m g pos_d, and Eq. 99 gives dE/dt = F . v + M . w exactly (the
+    gyroscopic torque does no work, gravity is in E). The work is integrated by the trapezoidal rule
+    over each communication step with the inputs of that step on both ends.
+    """
+    names = ["u", "v", "w", "p", "q", "r", "pos_d", "F_x", "F_y", "F_z", "M_x", "M_y", "M_z"]
+    wh = hover_omega(P)
+
+    def energy(y):
+        return (0.5 * P["mass"] * (y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
+                + 0.5 * (P["Jxx"] * y[3] ** 2 + P["Jyy"] * y[4] ** 2 + P["Jzz"] * y[5] ** 2) - P["mass"] * P["g"] * y[6])
+
+    def power(y):
+        return y[7] * y[0] + y[8] * y[1] + y[9] * y[2] + y[10] * y[3] + y[11] * y[4] + y[12] * y[5]
+
+    inst = Instance(unpacked, params=dict(pitch0=1.2, u0=3.0, w0=0.5, q0=0.3), tolerance=1e-12)
+    try:
+        e0 = None
+        work = 0.0
+        for k in range(int(round(T / h))):
+            t = k * h
+            inst.set(omega1=-wh * (1.05 + 0.1 * math.sin(3 * t)), omega2=wh * (1.0 - 0.05 * math.sin(2 * t)),
+                     delta1=0.2 * math.sin(2 * t), delta2=-0.1 + 0.2 * math.cos(t), wind_n=3 * math.sin(t), wind_e=1.0)
+            y0 = inst.get(names)
+            if e0 is None:
+                e0 = energy(y0)
+            inst.step(h)
+            y1 = inst.get(names)
+            work += 0.5 * h * (power(y0) + power(y1))
+        return energy(y1) - e0, work
+    finally:
+        inst.close()
+
+
+def test_energy_balance_of_the_6dof_equations(unpacked) -> None:
+    """Conservation: the change of mechanical energy equals the work of F and M (Eq. 99), with a
+    trapezoidal error that falls like h^2."""
+    d1, w1 = _energy_balance(unpacked, 0.004)
+    d2, w2 = _energy_balance(unpacked, 0.002)
+    assert abs(w2) > 1.0, "the manoeuvre must exchange energy for the test to mean anything"
+    e1, e2 = abs(d1 - w1), abs(d2 - w2)
+    assert e2 < 1e-4 * abs(w2)
+    assert e1 / e2 > 3.0   # second order: 4 when h halves
