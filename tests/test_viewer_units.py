@@ -255,3 +255,47 @@ def test_cli_export_html(tmp_path: Path, good_csv: Path) -> None:
     assert not list(tmp_path.glob(".flight.html.*"))  # no temporary left behind
     r = run_cli(str(good_csv), "--export-html", str(tmp_path / "no" / "dir.html"))
     assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+def test_ground_grid_is_a_few_lines_covering_the_track() -> None:
+    from viewer.scene import grid_segments, ground_extent
+
+    pos = np.array([[0.0, 0.0, 0.0], [215.0, 393.0, 40.0]])
+    cx, cy, w, h = ground_extent(pos)
+    seg, col, sp = grid_segments(cx, cy, w, h)
+    assert sp == 20.0 and seg.shape[1:] == (2, 3) and col.shape == (seg.shape[0], 2, 3)
+    assert seg.shape[0] <= 2 * 26 and np.all(seg[:, :, 2] == 0.0)
+    assert seg[:, :, 0].min() <= 0.0 <= 215.0 <= seg[:, :, 0].max()
+    assert seg[:, :, 1].min() <= 0.0 <= 393.0 <= seg[:, :, 1].max()
+    _, _, sp_small = grid_segments(0.0, 0.0, 20.0, 20.0)
+    assert sp_small == 1.0
+
+
+def test_path_keeps_the_shape_within_tolerance_with_few_points(tmp_path: Path) -> None:
+    from viewer.scene import path_segments
+
+    write_csv(str(tmp_path / "f.csv"), hover_to_cruise(duration=60.0, rate=100.0))
+    tr = TrajectorySampler(load_trajectory(tmp_path / "f.csv"))
+    seg, colors = path_segments(tr.pos_view)
+    assert 2 <= seg.shape[0] <= 599 and colors.shape == (seg.shape[0], 2, 3)
+    assert np.allclose(seg[0, 0], tr.pos_view[0], atol=1e-5) and np.allclose(seg[-1, 1], tr.pos_view[-1], atol=1e-3)
+
+
+def test_vehicle_is_placed_in_scene_units_and_scaled_part_by_part() -> None:
+    import viser
+
+    from viewer.export import free_port
+    from viewer.scene import SCENE_SCALE, VehicleModel, VehicleState, from_scene
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        geom = VehicleGeometry(0.2, 0.4, 0.1, (0.03, -0.1, 0.0), (0.03, 0.1, 0.0), -0.02)
+        v = VehicleModel(server.scene, "/world/v", geom)
+        v.update(VehicleState(position=np.array([1.0, 2.0, 3.0]), wxyz=np.array([1.0, 0.0, 0.0, 0.0])))
+        assert np.allclose(from_scene(v.frame.position), [1.0, 2.0, 3.0])
+        handle, pos = next((h, p) for h, p in v._parts if np.linalg.norm(p) > 0)
+        assert np.allclose(handle.position, pos * SCENE_SCALE)
+        v.set_display_scale(5.0)
+        assert np.allclose(handle.position, pos * SCENE_SCALE * 5.0) and np.isclose(handle.scale, SCENE_SCALE * 5.0)
+    finally:
+        server.stop()

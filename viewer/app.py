@@ -23,6 +23,10 @@ DEG = 180.0 / math.pi
 RPM = 60.0 / (2.0 * math.pi)
 PLOT_POINTS = 600
 PLOT_CURSOR_PERIOD = 0.2  # s of wall time between plot cursor updates while playing
+# s of wall time between time-slider and readout updates while playing: every GUI update re-renders
+# the control panel in the page, on the same CPU cores as the (software) WebGL rendering; at 30 Hz the
+# slider and the readouts cost about 4 of ~30 frames per second in headless chromium (bench).
+GUI_PERIOD = 0.1
 
 # (title, [(column, label, scale)])
 PLOT_SPECS: tuple[tuple[str, tuple[tuple[str, str, float], ...]], ...] = (
@@ -48,6 +52,7 @@ class ViewerApp:
         self._lock = threading.RLock()
         self._syncing = False
         self._last_cursor = 0.0
+        self._last_gui = 0.0
         self.pose_updates = 0
         self.follow = True
         self.world = configure_world(server)
@@ -203,18 +208,26 @@ class ViewerApp:
         self.show_time(t, force_plots=True)
 
     def _on_frame(self, t: float) -> None:
-        """Playback thread: one frame at time t."""
+        """Playback thread: one frame at time t (slider and readouts at most every GUI_PERIOD)."""
         with self._lock:
-            self._syncing = True
-            try:
-                self.time_slider.value = t
-            finally:
-                self._syncing = False
-            self.show_time(t)
-            if not self.playback.playing:
+            playing = self.playback.playing
+            now = time.perf_counter()
+            gui = not playing or now - self._last_gui >= GUI_PERIOD
+            if gui:
+                self._last_gui = now
+                self._set_slider(t)
+            self.show_time(t, readouts=gui)
+            if not playing:
                 self._set_play_label(False)
 
-    def show_time(self, t: float, force_plots: bool = False) -> None:
+    def _set_slider(self, t: float) -> None:
+        self._syncing = True
+        try:
+            self.time_slider.value = t
+        finally:
+            self._syncing = False
+
+    def show_time(self, t: float, force_plots: bool = False, readouts: bool = True) -> None:
         """Put the scene, readouts and plot cursors at time t."""
         with self._lock:
             s = self.sampler.state(t)
@@ -224,7 +237,8 @@ class ViewerApp:
                 if self.follow:
                     self._follow(s.position)
             self.pose_updates += 1
-            self._readouts(t)
+            if readouts:
+                self._readouts(t)
             now = time.perf_counter()
             if force_plots or not self.playback.playing or now - self._last_cursor > PLOT_CURSOR_PERIOD:
                 self._last_cursor = now
@@ -255,6 +269,10 @@ class ViewerApp:
         if self.playback.playing:
             self.playback.pause()
             self._set_play_label(False)
+            with self._lock:  # the slider and readouts may lag the pose by up to GUI_PERIOD
+                t = self.playback.time
+                self._set_slider(t)
+                self.show_time(t, force_plots=True)
         else:
             if self.envelope.active:
                 self.envelope.show.value = False
@@ -307,6 +325,7 @@ class ViewerApp:
         if on:
             self.playback.pause()
             self._set_play_label(False)
+            self._set_slider(self.playback.time)
         self.vehicle.set_visible(not on)
         self._path_visible()
         for c in self.server.get_clients().values():

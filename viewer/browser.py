@@ -75,6 +75,36 @@ FRAME_COUNTER_JS = """
 """
 
 
+RENDER_COUNTER_JS = """
+(ms) => new Promise(resolve => {
+  const tp = window.__viserTestpoints;
+  const info = tp ? tp.rendererInfo : null;
+  const f0 = info ? info.render.frame : 0;
+  const t0 = performance.now();
+  let n = 0;
+  function tick(now) {
+    n++;
+    if (now - t0 < ms) { requestAnimationFrame(tick); return; }
+    const s = (now - t0) / 1000;
+    resolve({raf: (n - 1) / s, renders: info ? (info.render.frame - f0) / s : null,
+             draw_calls: info ? info.render.calls : null, triangles: info ? info.render.triangles : null});
+  }
+  requestAnimationFrame(tick);
+})
+"""
+
+
+def count_renders(page: Any, seconds: float) -> dict[str, Any]:
+    """Frames the page's three.js renderer draws per second (``renders``) over ``seconds``.
+
+    viser renders on demand (react-three-fiber ``frameloop="demand"``): an idle page runs
+    requestAnimationFrame at 60 Hz without drawing, so the rAF rate (``raf``) is not a frame rate;
+    the renderer's own frame counter (``window.__viserTestpoints.rendererInfo``) is.  Also returns the
+    draw calls and triangles of the last frame.
+    """
+    return dict(page.evaluate(RENDER_COUNTER_JS, int(seconds * 1000)))
+
+
 def count_frames(page: Any, seconds: float) -> float:
     """Frames per second that the page renders (requestAnimationFrame) over ``seconds``."""
     frames = page.evaluate(FRAME_COUNTER_JS % {"ms": int(seconds * 1000)})

@@ -167,11 +167,12 @@ class Playback:
 
     def _run(self) -> None:
         last = time.perf_counter()
+        deadline = last
         while not self._stop.is_set():
             if not self._playing:
                 self._wake.wait(0.1)
                 self._wake.clear()
-                last = time.perf_counter()
+                last = deadline = time.perf_counter()
                 continue
             now = time.perf_counter()
             t = self._advance(now - last)
@@ -182,5 +183,10 @@ class Playback:
                 except Exception as e:  # keep the loop alive; the app reports errors
                     print(f"viewer: frame update failed: {e}")
                 self.frames += 1
-            spent = time.perf_counter() - now
-            time.sleep(max(0.0, self._period - spent))
+            # fixed cadence: the next frame is due one period after this one was due (sleep overshoot
+            # does not accumulate); after a stall of more than a period, restart from now
+            deadline += self._period
+            after = time.perf_counter()
+            if deadline < after - self._period:
+                deadline = after
+            time.sleep(max(0.0, deadline - after))

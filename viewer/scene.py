@@ -358,11 +358,12 @@ GRID_MAJOR = (150, 150, 150)
 
 
 def grid_segments(cx: float, cy: float, w: float, h: float,
-                  max_lines: int = 60) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8], float]:
+                  max_lines: int = 25) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8], float]:
     """Line segments of a ground grid on z = 0 covering the rectangle; returns (segments, colours, spacing).
 
     The spacing is the smallest of GRID_SPACINGS that needs at most ``max_lines`` lines along the
-    longer side; every 5th line (a multiple of 5 spacings from the origin) is darker.
+    longer side; every 5th line (a multiple of 5 spacings from the origin) is darker.  Each line's
+    pixels cost frame time in software WebGL (a 400 m track, ground only: 65 lines 42 fps, 33 lines 56).
     """
     big = max(w, h)
     sp = next((d for d in GRID_SPACINGS if big / d <= max_lines), GRID_SPACINGS[-1])
@@ -380,8 +381,8 @@ def add_ground(scene: viser.SceneApi, name: str, pos_view: FloatArray) -> viser.
     """A ground grid under the track drawn as a few line segments.
 
     Not viser's ``add_grid``: that is a shader plane whose fragment shader runs on every ground pixel
-    (in software WebGL it took the playback frame rate from about 18 to 10 fps); thin lines cost
-    only their own pixels.
+    (in software WebGL, ground alone: about 10 fps against 18 without it); thin lines cost only
+    their own pixels.
     """
     seg, col, _ = grid_segments(*ground_extent(pos_view))
     return scene.add_line_segments(name, seg, col, thickness=1.0, thickness_units="screen", scale=SCENE_SCALE)
