@@ -188,26 +188,27 @@ class FastIO:
         self._y_p = self.y.ctypes.data_as(C.POINTER(C.c_double))
         self._nu, self._ny = len(self.inputs), len(self.outputs)
 
-    def _fail(self, fn: str, n_log: int) -> None:
-        lines = "; ".join(m for _, _, m in self.inst.log[n_log:]) or "no log message"
-        raise FMUError(f"{fn} failed: {lines}")
+    def _fail(self, fn: str) -> None:
+        errors = [m for st, _, m in self.inst.log[-8:] if st >= 2]   # the FMU logs why, right away
+        raise FMUError(f"{fn} failed: {'; '.join(errors[-3:]) or 'no log message'}")
 
     def read(self) -> np.ndarray:
-        n = len(self.inst.log)
         if self._get(self._c, self._out_vr, self._ny, self._y_p) > 1:
-            self._fail("fmi2GetReal", n)
+            self._fail("fmi2GetReal")
         return self.y
 
     def exchange(self, h: float) -> np.ndarray:
         """Set ``u``, step ``h`` from the instance's time, read and return ``y``."""
-        n = len(self.inst.log)
-        if self._set(self._c, self._in_vr, self._nu, self._u_p) > 1:
-            self._fail("fmi2SetReal", n)
-        if self._step(self._c, self.inst.time, h, 1) > 1:
-            self._fail("fmi2DoStep", n)
-        self.inst.time += h
-        if self._get(self._c, self._out_vr, self._ny, self._y_p) > 1:
-            self._fail("fmi2GetReal", n)
+        c = self._c
+        if self._set(c, self._in_vr, self._nu, self._u_p) > 1:
+            self._fail("fmi2SetReal")
+        inst = self.inst
+        t = inst.time
+        if self._step(c, t, h, 1) > 1:
+            self._fail("fmi2DoStep")
+        inst.time = t + h
+        if self._get(c, self._out_vr, self._ny, self._y_p) > 1:
+            self._fail("fmi2GetReal")
         return self.y
 
 
