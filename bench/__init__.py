@@ -55,3 +55,15 @@ def timed(fn: Callable[[], object]) -> dict[str, float]:
     fn()
     c1, w1 = time.process_time(), time.perf_counter()
     return {"wall_s": w1 - w0, "cpu_s": c1 - c0}
+
+
+def built_fmu(fmu: Path | None, tmp: Path) -> Path:
+    """The FMU given on the command line, or one freshly built from the working tree into ``tmp``."""
+    if fmu is not None:
+        return fmu
+    import sys
+
+    sys.path.insert(0, str(ROOT))
+    import build
+
+    return build.build(Path(tmp) / "TailSitter.fmu", verbose=False)

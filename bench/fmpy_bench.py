@@ -33,7 +33,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench import ROOT, round_robin, summary  # noqa: E402
+from bench import ROOT, built_fmu, round_robin, summary  # noqa: E402
 from bench.fmu_bench import Drivers, prepare, run_fmu  # noqa: E402
 
 sys.path.insert(0, str(ROOT))
@@ -206,11 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-fmpy-") as tmp:
-        fmu = args.fmu
-        if fmu is None:
-            import build
-
-            fmu = build.build(Path(tmp) / "TailSitter.fmu", verbose=False)
+        fmu = built_fmu(args.fmu, Path(tmp))
         d = prepare(fmu, Path(tmp))
         u = unpack(fmu)
         try:

@@ -32,7 +32,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench import ROOT, ratio_summary, round_robin, summary  # noqa: E402
+from bench import ROOT, built_fmu, ratio_summary, round_robin, summary  # noqa: E402
 
 DRIVER = ROOT / "bench" / "fmu_raw.c"
 SIM_T = 60.0
@@ -173,12 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=9)
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-fmu-") as tmp:
-        fmu = args.fmu
-        if fmu is None:
-            sys.path.insert(0, str(ROOT))
-            import build
-
-            fmu = build.build(Path(tmp) / "TailSitter.fmu", verbose=False)
+        fmu = built_fmu(args.fmu, Path(tmp))
         print(json.dumps(bench(fmu, Path(tmp), args.repeats), indent=2))
     return 0
 

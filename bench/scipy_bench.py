@@ -30,7 +30,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench import ROOT, ratio_summary, round_robin, summary  # noqa: E402
+from bench import ROOT, built_fmu, ratio_summary, round_robin, summary  # noqa: E402
 from bench.fmpy_bench import loop_fmu2slave, loop_instance  # noqa: E402
 from bench.fmu_bench import Drivers, prepare, run_fmu, run_rhs  # noqa: E402
 from bench.numpy_model import NumpyModel, initial_state  # noqa: E402
@@ -149,11 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop-repeats", type=int, default=3)
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-scipy-") as tmp:
-        fmu = args.fmu
-        if fmu is None:
-            import build
-
-            fmu = build.build(Path(tmp) / "TailSitter.fmu", verbose=False)
+        fmu = built_fmu(args.fmu, Path(tmp))
         d = prepare(fmu, Path(tmp))
         u = unpack(fmu)
         try:
