@@ -20,15 +20,6 @@ P = default_parameters()
 I = {n: i for i, n in enumerate(STATE_NAMES)}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def private_cache(tmp_path_factory: pytest.TempPathFactory):
-    """Disk cache of the linearisations in a temporary directory, never the user's or the repo."""
-    mp = pytest.MonkeyPatch()
-    mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
-    yield
-    mp.undo()
-
-
 def hover_op() -> OperatingPoint:
     return OperatingPoint(math.pi / 2, 0.0, hover_omega(P), 0.0)
 

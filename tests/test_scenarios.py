@@ -20,14 +20,6 @@ P = default_parameters()
 MAX_SATURATION = 0.5
 
 
-@pytest.fixture(autouse=True, scope="module")
-def private_cache(tmp_path_factory: pytest.TempPathFactory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
-    yield
-    mp.undo()
-
-
 _RESULTS: dict[str, scenarios.ScenarioResult] = {}
 
 
