@@ -6,89 +6,16 @@
 #include <stdio.h>
 #include <string.h>
 
-#define PI 3.14159265358979323846
-
-/* ---- small linear algebra ------------------------------------------------------------------ */
-
-static void matmul(const M3 *A, const M3 *B, M3 *out) {
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++)
-            out->a[i][j] = A->a[i][0] * B->a[0][j] + A->a[i][1] * B->a[1][j] + A->a[i][2] * B->a[2][j];
-}
-
-static void skew(const double v[3], M3 *S) { /* Eq. 3 */
-    S->a[0][0] = 0.0;   S->a[0][1] = -v[2]; S->a[0][2] = v[1];
-    S->a[1][0] = v[2];  S->a[1][1] = 0.0;   S->a[1][2] = -v[0];
-    S->a[2][0] = -v[1]; S->a[2][1] = v[0];  S->a[2][2] = 0.0;
-}
-
-
-/* Smallest eigenvalue of a symmetric n x n matrix (n <= 6) by cyclic Jacobi rotations. */
-static double min_eigenvalue(const double *Ain, int n) {
-    double A[36];
-    memcpy(A, Ain, sizeof(double) * (size_t)(n * n));
-    for (int sweep = 0; sweep < 60; sweep++) {
-        double off = 0.0;
-        for (int p = 0; p < n; p++)
-            for (int q = p + 1; q < n; q++) off += A[p * n + q] * A[p * n + q];
-        if (off < 1e-30) break;
-        for (int p = 0; p < n; p++) {
-            for (int q = p + 1; q < n; q++) {
-                double apq = A[p * n + q];
-                if (fabs(apq) < 1e-300) continue;
-                double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
-                double t = (theta >= 0.0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-                double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
-                for (int k = 0; k < n; k++) { /* columns p, q */
-                    double akp = A[k * n + p], akq = A[k * n + q];
-                    A[k * n + p] = c * akp - s * akq;
-                    A[k * n + q] = s * akp + c * akq;
-                }
-                for (int k = 0; k < n; k++) { /* rows p, q */
-                    double apk = A[p * n + k], aqk = A[q * n + k];
-                    A[p * n + k] = c * apk - s * aqk;
-                    A[q * n + k] = s * apk + c * aqk;
-                }
-            }
-        }
-    }
-    double lo = A[0];
-    for (int i = 1; i < n; i++) lo = fmin(lo, A[i * n + i]);
-    return lo;
-}
-
 /* ---- parameters -------------------------------------------------------------------------- */
 
-/* Eqs. 60, 62, 65, 67-68 and Sec. IV.C: the constant Phi of Eq. 20 for the thin-airfoil class. */
-static void build_phi(const double *real, M3 *Phi_fv, M3 *Phi_fw, M3 *Phi_mv, M3 *Phi_mw) {
-    const double Bd[3] = {real[VR_span], real[VR_chord], real[VR_span]};
-    memset(Phi_fv, 0, sizeof *Phi_fv);
-    Phi_fv->a[0][0] = real[VR_Cd0];                     /* Eq. 64 */
-    Phi_fv->a[1][1] = real[VR_Cy0];
-    Phi_fv->a[2][2] = real[VR_Cla] + real[VR_Cd0];      /* Eq. 62 */
-    const double r[3] = {real[VR_ac_offset], 0.0, 0.0};
-    M3 rx, tmp;
-    skew(r, &rx);
-    matmul(&rx, Phi_fv, &tmp);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) Phi_mv->a[i][j] = tmp.a[i][j] / Bd[i];   /* Eq. 67: B^-1 [r x] Phi_fv */
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) Phi_fw->a[i][j] = Phi_mv->a[j][i];        /* Sec. IV.C: phi_ij(fw) = phi_ji(mv) */
-    memset(Phi_mw, 0, sizeof *Phi_mw);
-    Phi_mw->a[0][0] = real[VR_phi_mw_p];                                   /* Eq. 60 */
-    Phi_mw->a[1][1] = real[VR_phi_mw_q];
-    Phi_mw->a[2][2] = real[VR_phi_mw_r];
+void model_vehicle_params(const double *real, VehicleParams *vp) {
+    static const int vr[N_VEHICLE_PARAMS] = {VEHICLE_PARAM_VRS};
+    for (int i = 0; i < N_VEHICLE_PARAMS; i++) vp->v[i] = real[vr[i]];
 }
 
 int model_check(const double *real, const int *integer, char *msg, size_t msg_len) {
     static const struct { int vr; const char *name; } positive[] = {
-        {VR_mass, "mass"}, {VR_rho, "rho"}, {VR_chord, "chord"}, {VR_span, "span"},
-        {VR_wing_area, "wing_area"}, {VR_prop_radius, "prop_radius"}, {VR_kf, "kf"},
-        {VR_omega_max, "omega_max"}, {VR_delta_max, "delta_max"}, {VR_phi, "phi"},
         {VR_default_tolerance, "default_tolerance"}, {VR_max_step, "max_step"}, {VR_fixed_step, "fixed_step"},
-    };
-    static const struct { int vr; const char *name; } non_negative[] = {
-        {VR_km, "km"}, {VR_Jpx, "Jpx"}, {VR_Jpn, "Jpn"}, {VR_dry_area, "dry_area"}, {VR_g, "g"},
     };
     for (int i = 0; i < N_REAL; i++) {
         if (REAL_CAUSALITY[i] == CAUSALITY_PARAMETER && !isfinite(real[i])) {
@@ -96,17 +23,13 @@ int model_check(const double *real, const int *integer, char *msg, size_t msg_le
             return 1;
         }
     }
+    VehicleParams vp;
+    model_vehicle_params(real, &vp);
+    if (vehicle_check(&vp, msg, msg_len) != 0) return 1;   /* masses, areas, limits, J and Phi (vehicle.c) */
     for (size_t i = 0; i < sizeof positive / sizeof positive[0]; i++) {
         double v = real[positive[i].vr];
         if (!(v > 0.0)) {
             snprintf(msg, msg_len, "parameter %s = %.17g must be > 0", positive[i].name, v);
-            return 1;
-        }
-    }
-    for (size_t i = 0; i < sizeof non_negative / sizeof non_negative[0]; i++) {
-        double v = real[non_negative[i].vr];
-        if (!(v >= 0.0)) {
-            snprintf(msg, msg_len, "parameter %s = %.17g must be >= 0", non_negative[i].name, v);
             return 1;
         }
     }
@@ -124,97 +47,18 @@ int model_check(const double *real, const int *integer, char *msg, size_t msg_le
             return 1;
         }
     }
-    if (!(real[VR_dry_area] <= real[VR_wing_area])) {
-        snprintf(msg, msg_len, "parameter dry_area = %.17g exceeds wing_area = %.17g", real[VR_dry_area],
-                 real[VR_wing_area]);
-        return 1;
-    }
     if (integer[VR_solver - INTEGER_VR_BASE] != 0 && integer[VR_solver - INTEGER_VR_BASE] != 1) {
         snprintf(msg, msg_len, "parameter solver = %d must be 0 (adaptive) or 1 (RK4)",
                  integer[VR_solver - INTEGER_VR_BASE]);
         return 1;
     }
-    const double J[9] = {real[VR_Jxx], real[VR_Jxy], real[VR_Jxz], real[VR_Jxy], real[VR_Jyy], real[VR_Jyz],
-                         real[VR_Jxz], real[VR_Jyz], real[VR_Jzz]};
-    double lo = min_eigenvalue(J, 3);
-    if (!(lo > 0.0)) {
-        snprintf(msg, msg_len,
-                 "inertia J (Jxx=%g Jyy=%g Jzz=%g Jxy=%g Jxz=%g Jyz=%g) is not positive definite: smallest "
-                 "eigenvalue %.6g",
-                 real[VR_Jxx], real[VR_Jyy], real[VR_Jzz], real[VR_Jxy], real[VR_Jxz], real[VR_Jyz], lo);
-        return 1;
-    }
-    M3 fv, fw, mv, mw;
-    double Phi[36];
-    build_phi(real, &fv, &fw, &mv, &mw);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            Phi[i * 6 + j] = fv.a[i][j];
-            Phi[i * 6 + j + 3] = fw.a[i][j];
-            Phi[(i + 3) * 6 + j] = mv.a[i][j];
-            Phi[(i + 3) * 6 + j + 3] = mw.a[i][j];
-        }
-    lo = min_eigenvalue(Phi, 6);
-    if (!(lo > 0.0)) {
-        snprintf(msg, msg_len,
-                 "Phi is not positive definite as Theorem III.1 requires (smallest eigenvalue %.6g) with Cd0=%g "
-                 "Cy0=%g Cla=%g ac_offset=%g phi_mw_p=%g phi_mw_q=%g phi_mw_r=%g",
-                 lo, real[VR_Cd0], real[VR_Cy0], real[VR_Cla], real[VR_ac_offset], real[VR_phi_mw_p],
-                 real[VR_phi_mw_q], real[VR_phi_mw_r]);
-        return 1;
-    }
     return 0;
 }
 
-static void invert3(const M3 *Am, M3 *Aim) {
-    const double (*A)[3] = Am->a;
-    double (*Ainv)[3] = Aim->a;
-    double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) -
-                 A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
-                 A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
-    Ainv[0][0] = (A[1][1] * A[2][2] - A[1][2] * A[2][1]) / det;
-    Ainv[0][1] = (A[0][2] * A[2][1] - A[0][1] * A[2][2]) / det;
-    Ainv[0][2] = (A[0][1] * A[1][2] - A[0][2] * A[1][1]) / det;
-    Ainv[1][0] = (A[1][2] * A[2][0] - A[1][0] * A[2][2]) / det;
-    Ainv[1][1] = (A[0][0] * A[2][2] - A[0][2] * A[2][0]) / det;
-    Ainv[1][2] = (A[0][2] * A[1][0] - A[0][0] * A[1][2]) / det;
-    Ainv[2][0] = (A[1][0] * A[2][1] - A[1][1] * A[2][0]) / det;
-    Ainv[2][1] = (A[0][1] * A[2][0] - A[0][0] * A[2][1]) / det;
-    Ainv[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) / det;
-}
-
 void model_setup(ModelConst *mc, const double *real) {
-    memset(mc, 0, sizeof *mc);
-    mc->m = real[VR_mass];
-    mc->rho = real[VR_rho];
-    mc->g = real[VR_g];
-    const M3 J = {{{real[VR_Jxx], real[VR_Jxy], real[VR_Jxz]},
-                   {real[VR_Jxy], real[VR_Jyy], real[VR_Jyz]},
-                   {real[VR_Jxz], real[VR_Jyz], real[VR_Jzz]}}};
-    mc->J = J;
-    invert3(&mc->J, &mc->Jinv);
-    mc->Jp_diff = real[VR_Jpx] - real[VR_Jpn];
-    mc->kf = real[VR_kf];
-    mc->km = real[VR_km];
-    mc->Bd[0] = real[VR_span];
-    mc->Bd[1] = real[VR_chord];
-    mc->Bd[2] = real[VR_span];
-    mc->half_area = 0.5 * real[VR_wing_area];
-    const double Sp = PI * real[VR_prop_radius] * real[VR_prop_radius];
-    const double wet_half = 0.5 * (real[VR_wing_area] - real[VR_dry_area]);
-    mc->wash[0] = mc->wash[1] = wet_half / (2.0 * Sp);   /* Eq. 79 applied to the wet half wing */
-    build_phi(real, &mc->Phi_fv, &mc->Phi_fw, &mc->Phi_mv, &mc->Phi_mw);
-    const double xf[3] = {0.0, real[VR_xi_f], 0.0}, xm[3] = {0.0, real[VR_xi_m], 0.0};
-    skew(xf, &mc->Xf);
-    skew(xm, &mc->Xm);
-    const int pvr[2] = {VR_p1_x, VR_p2_x}, avr[2] = {VR_a1_x, VR_a2_x};
-    for (int i = 0; i < 2; i++) {
-        for (int k = 0; k < 3; k++) {
-            mc->prop_pos[i][k] = real[pvr[i] + k];
-            mc->arm[i][k] = real[avr[i] + k];
-        }
-    }
-    mc->phi = real[VR_phi];
+    VehicleParams vp;
+    model_vehicle_params(real, &vp);
+    vehicle_setup(mc, &vp);
 }
 
 void model_initial_state(const double *real, double x[NX]) {

@@ -10,6 +10,7 @@
 #include <stddef.h>
 
 #include "variables.h"
+#include "vehicle.h"
 
 /* State vector: NED position, body velocity (inertial, in body axes), body rates, quaternion. */
 enum {
@@ -20,23 +21,7 @@ enum {
     NX
 };
 
-typedef struct { double a[3][3]; } M3;   /* row-major 3x3 (a struct keeps const-correctness in C99) */
-
-/* Constants derived once from the parameters at fmi2ExitInitializationMode. */
-typedef struct {
-    double m, rho, g;
-    M3 J, Jinv;
-    double Jp_diff;              /* Jpx - Jpn (Eq. 88) */
-    double kf, km;
-    double Bd[3];                /* diag(b, c, b), Eq. 11 */
-    double half_area;            /* S/2: each half wing sees the freestream */
-    double wash[2];              /* (S_wet/2)/(2 Sp): propwash factor of half wing i (Eq. 79) */
-    M3 Phi_fv, Phi_fw, Phi_mv, Phi_mw; /* Eq. 20 */
-    M3 Xf, Xm;                   /* [xi_f x], [xi_m x] (Eq. 95) */
-    double prop_pos[2][3];       /* p_i */
-    double arm[2][3];            /* a_i */
-    double phi;                  /* Eq. 17 */
-} ModelConst;
+/* M3, ModelConst and the vehicle's parameter rules: vehicle.h (shared with the controller). */
 
 typedef struct {
     double omega[2];   /* saturated propeller speeds, rad/s */
@@ -54,6 +39,9 @@ typedef struct {
 /* Returns 0 if the parameters are acceptable; otherwise writes a message naming the parameter and
  * its value into msg and returns non-zero. */
 int model_check(const double *real, const int *integer, char *msg, size_t msg_len);
+
+/* The vehicle parameters out of the variable table's values (by value reference). */
+void model_vehicle_params(const double *real, VehicleParams *vp);
 
 void model_setup(ModelConst *mc, const double *real);
 

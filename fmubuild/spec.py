@@ -46,6 +46,7 @@ class ModelSpec:
     default_experiment: Mapping[str, float] = field(default_factory=dict)
     documentation: Callable[["ModelSpec", int], str] | None = None   # documentation/index.html for an FMI version
     resources: Path | None = None         # a directory copied into the FMU's resources/
+    generated: Mapping[str, str] = field(default_factory=dict)   # more generated headers: file name -> text
     author: str = ""
     license: str = ""
     generation_tool: str = "build.py"
@@ -72,6 +73,19 @@ class ModelSpec:
         return tuple(self.headers) + CORE_HEADERS
 
 
+VEHICLE_SOURCES: tuple[str, ...] = ("vehicle.c",)
+VEHICLE_HEADERS: tuple[str, ...] = ("vehicle.h", "vehicle_eqs.h")
+
+
+def vehicle_generated(with_value_references: bool) -> dict[str, str]:
+    """vehicle_params.h for a model that uses the vehicle code (vehicle.c, vehicle_eqs.h)."""
+    from tailsitter_fmu import variables as V
+
+    from .cheaders import vehicle_params_header
+
+    return {"vehicle_params.h": vehicle_params_header(V.VEHICLE_PARAMETERS, with_value_references)}
+
+
 def tailsitter() -> ModelSpec:
     """The TailSitter model: tailsitter_fmu/variables.py and fmu_src/{model,model_cs,solver,tailsitter}.c."""
     import sys
@@ -90,9 +104,9 @@ def tailsitter() -> ModelSpec:
                      "torque and gyroscopic effects, 6-DOF rigid body with quaternion attitude"),
         version=__version__, variables=V.VARIABLES, units=V.UNITS, states=V.STATES, dependencies=V.DEPENDENCIES,
         integer_vr_base=V.INTEGER_VR_BASE,
-        sources=("model.c", "model_cs.c", "solver.c", "tailsitter.c"),
-        headers=("model.h", "model_eqs.h", "solver.h", "tailsitter.h"),
-        data_header="tailsitter.h",
+        sources=("model.c", "model_cs.c", "solver.c", "tailsitter.c") + VEHICLE_SOURCES,
+        headers=("model.h", "model_eqs.h", "solver.h", "tailsitter.h") + VEHICLE_HEADERS,
+        data_header="tailsitter.h", generated=vehicle_generated(True),
         default_experiment={"startTime": 0.0, "stopTime": 10.0, "tolerance": 1e-6, "stepSize": 0.01},
         documentation=tailsitter_documentation,
         author="tailsitter_fmu developers", license="BSD-2-Clause", generation_tool="tailsitter_fmu build.py")

@@ -18,7 +18,7 @@ def test_compiler_error_is_reported_and_nothing_is_written(tmp_path: Path) -> No
     src = tmp_path / "src"
     shutil.copytree(ROOT / "fmu_src", src)
     model = src / "model.c"
-    model.write_text(model.read_text().replace("mc->m = real[VR_mass];", "mc->m = real[VR_mass]"))
+    model.write_text(model.read_text().replace("vehicle_setup(mc, &vp);", "vehicle_setup(mc, &vp)"))
     out = tmp_path / "X.fmu"
     proc = run_build("--src", str(src), "--out", str(out))
     assert proc.returncode == 1
