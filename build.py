@@ -7,6 +7,14 @@
     python build.py --fmi 2 --out X.fmu      # one FMU; with --fmi all, --out names the 2.0 one and the
                                              # 3.0 one is written beside it as X-fmi3.fmu
     python build.py --sanitize               # AddressSanitizer + UndefinedBehaviorSanitizer (linux64 only)
+    python build.py --model controller       # only dist/TailSitterController.fmu (+ -fmi3)
+
+Beside the plant, ``python build.py`` writes (the closed loop of issue 14, docs/controller_fmu.md):
+dist/TailSitterController.fmu and -fmi3.fmu (the reference controller in C, Co-Simulation only;
+its resources/controller.dat is designed here through a host build of the plant),
+dist/TailSitterClosedLoop.ssp and dist/OspSystemStructure.xml (system files: both FMUs, their
+connections, the transition's parameter set), and dist/loop/<platform>/tsloop.so (the compiled
+two-FMU master the library's sweeps fly with; this machine's platform only).
 
 Platforms (--platforms, comma-separated; default all): linux64 (x86_64-linux, gcc), win64
 (x86_64-windows, Debian's gcc-mingw-w64-x86-64), darwin64 (x86_64-darwin + aarch64-darwin, `zig cc`
@@ -30,11 +38,13 @@ ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 
 from fmubuild import (  # noqa: E402
-    CFLAGS, HOST, SANITIZE_FLAGS, BuildError, ModelSpec, ToolchainError, build_fmu, parse_platforms, tailsitter,
+    CFLAGS, HOST, SANITIZE_FLAGS, BuildError, ModelSpec, ToolchainError, build_fmu, controller, parse_platforms,
+    tailsitter,
 )
 from fmubuild import model_guid as _model_guid  # noqa: E402
 
-__all__ = ["CFLAGS", "SANITIZE_FLAGS", "BuildError", "build", "build_all", "model_guid", "main"]
+__all__ = ["CFLAGS", "SANITIZE_FLAGS", "BuildError", "build", "build_all", "build_controller", "build_loop",
+           "model_guid", "main"]
 SRC = ROOT / "fmu_src"
 
 
@@ -78,6 +88,101 @@ def build_all(out: Path, platforms: str | tuple[str, ...] = "all", sanitize: boo
     return a, b
 
 
+CONTROLLER_NAME = "TailSitterController"
+MODELS = ("all", "tailsitter", "controller", "loop", "systems")
+
+
+def _host_plant(tmp: Path, src_dir: Path) -> Path:
+    return build(tmp / "TailSitter.fmu", verbose=False, src_dir=src_dir, fmi_version=2, platforms=HOST)
+
+
+def build_controller(out: Path, platforms: str | tuple[str, ...] = "all", sanitize: bool = False,
+                     verbose: bool = True, src_dir: Path = SRC, plant: Path | None = None,
+                     data: bytes | None = None, fmi_versions: tuple[int, ...] = (2, 3)) -> tuple[Path, ...]:
+    """The controller FMU at `out` (FMI 2.0) and `fmi3_path(out)` (FMI 3.0; `out` itself when only 3.0
+    is built) with `data` as
+    resources/controller.dat, by default the design of the built-in scenarios (controller_design)
+    through `plant` (a host FMI 2.0 TailSitter FMU; built in a temp dir when None)."""
+    import dataclasses
+    import tempfile
+
+    out = Path(out)
+    with tempfile.TemporaryDirectory(prefix="tailsitter-controller-build-") as tmp:
+        t = Path(tmp)
+        if data is None:
+            from tailsitter_fmu.flight.controller_design import default_data
+            from tailsitter_fmu.simulation import unpack
+
+            u = unpack(plant if plant is not None else _host_plant(t, src_dir))
+            try:
+                data = default_data(u)
+            finally:
+                u.close()
+        res = t / "resources"
+        res.mkdir()
+        from tailsitter_fmu.controller_variables import DATA_FILE
+
+        (res / DATA_FILE).write_bytes(data)
+        spec = dataclasses.replace(controller(), resources=res)
+        built = []
+        try:
+            for v in fmi_versions:
+                target = fmi3_path(out) if v == 3 and 2 in fmi_versions else out
+                built.append(build(target, sanitize, verbose, src_dir, fmi_version=v, platforms=platforms, spec=spec))
+        except BaseException:
+            for b in built:
+                b.unlink(missing_ok=True)
+            raise
+    return tuple(built)
+
+
+def loop_path(dist: Path) -> Path:
+    """Where the compiled closed-loop master of this machine goes: dist/loop/<tuple>/tsloop.<ext>."""
+    from fmubuild.toolchains import TARGETS
+
+    t = TARGETS[HOST[0]]
+    return dist / "loop" / t.tuple / f"tsloop.{t.ext}"
+
+
+def build_loop(out: Path, src_dir: Path = SRC, sanitize: bool = False, verbose: bool = True) -> Path:
+    """fmu_src/cosim_loop.c as this machine's shared library (the master of flight/masters.py)."""
+    import os
+    import tempfile
+
+    from fmubuild import fmi_headers
+    from fmubuild.toolchains import TARGETS, compile_library
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".tsloop-", dir=out.parent))
+    try:
+        lib = tmp / out.name
+        try:
+            compile_library(TARGETS[HOST[0]], [src_dir / "cosim_loop.c"], [src_dir], lib, "tsloop", sanitize,
+                            [fmi_headers()])
+        except ToolchainError as e:
+            raise BuildError(str(e)) from None
+        os.replace(lib, out)
+    finally:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+    if verbose:
+        print(f"built {out} (the closed-loop master, {HOST[0]})")
+    return out
+
+
+def build_systems(dist: Path, plant: Path, ctl: Path, verbose: bool = True) -> tuple[Path, Path]:
+    """dist/TailSitterClosedLoop.ssp and dist/OspSystemStructure.xml for the FMUs in dist/."""
+    from tailsitter_fmu.systems import write_osp, write_ssp
+
+    ssp = write_ssp(dist / "TailSitterClosedLoop.ssp", plant, ctl)
+    osp = write_osp(dist / "OspSystemStructure.xml", plant, ctl)
+    if verbose:
+        print(f"built {ssp} and {osp} (the closed loop: transition)")
+    return ssp, osp
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None,
@@ -88,18 +193,40 @@ def main(argv: list[str] | None = None) -> int:
                          "(default all; linux64 with --sanitize)")
     ap.add_argument("--sanitize", action="store_true", help="build with AddressSanitizer + UBSan (linux64 only)")
     ap.add_argument("--src", type=Path, default=SRC, help="C sources (default: fmu_src/)")
+    ap.add_argument("--model", choices=MODELS, default="all",
+                    help="what to build: all (default), tailsitter (the plant FMUs), controller, loop (the compiled "
+                         "closed-loop master), systems (SSP and OSP files over dist/'s FMUs)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     platforms = args.platforms or ("linux64" if args.sanitize else "all")
     dist = ROOT / "dist"
+    verbose = not args.quiet
+    versions = (2, 3) if args.fmi == "all" else (int(args.fmi),)
     try:
-        if args.fmi == "all":
-            build_all(args.out or dist / "TailSitter.fmu", platforms, args.sanitize, not args.quiet, args.src)
+        if args.model == "loop":
+            build_loop(args.out or loop_path(dist), args.src, args.sanitize, verbose)
+        elif args.model == "systems":
+            d = args.out or dist
+            build_systems(d, d / "TailSitter.fmu", d / f"{CONTROLLER_NAME}.fmu", verbose)
+        elif args.model == "controller":
+            name = f"{CONTROLLER_NAME}.fmu" if versions != (3,) else f"{CONTROLLER_NAME}-fmi3.fmu"
+            build_controller(args.out or dist / name, platforms, args.sanitize, verbose, args.src,
+                             fmi_versions=versions)
+        elif args.fmi == "all":
+            out = args.out or dist / "TailSitter.fmu"
+            build_all(out, platforms, args.sanitize, verbose, args.src)
+            if args.model == "all":
+                ctl = out.with_name(f"{CONTROLLER_NAME}.fmu")
+                host = "x86_64-linux" in parse_platforms(platforms)
+                build_controller(ctl, platforms, args.sanitize, verbose, args.src, plant=out if host else None)
+                if not args.sanitize:
+                    build_loop(loop_path(out.parent), args.src, False, verbose)
+                    build_systems(out.parent, out, ctl, verbose)
         else:
             v = int(args.fmi)
             out = args.out or dist / ("TailSitter.fmu" if v == 2 else "TailSitter-fmi3.fmu")
             build(out, args.sanitize, not args.quiet, args.src, fmi_version=v, platforms=platforms)
-    except BuildError as e:
+    except (BuildError, ToolchainError) as e:
         print(f"build.py: error: {e}", file=sys.stderr)
         return 1
     return 0

@@ -60,7 +60,8 @@ def model_description(spec: ModelSpec, guid: str) -> str:
     index = {v.name: i + 1 for i, v in enumerate(spec.variables)}
     files = spec.c_files(2)
     common = ('canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="false" '
-              'canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true"')
+              'canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
+              f'providesDirectionalDerivative="{"true" if spec.directional_derivatives else "false"}"')
     sources = ["    <SourceFiles>", *[f'      <File name="{s}"/>' for s in files], "    </SourceFiles>"]
     out = ['<?xml version="1.0" encoding="UTF-8"?>', *header(spec, "2.0", "guid", guid, True)]
     if spec.has_model_exchange:

@@ -33,8 +33,9 @@ def type_definitions(spec: ModelSpec) -> list[str]:
 
 def model_description(spec: ModelSpec, token: str) -> str:
     by_name = {v.name: v for v in spec.variables}
-    caps = ('canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="true" '
-            'providesAdjointDerivatives="true"')
+    dd = "true" if spec.directional_derivatives else "false"
+    caps = (f'canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="{dd}" '
+            f'providesAdjointDerivatives="{dd}"')
     out = ['<?xml version="1.0" encoding="UTF-8"?>', *header(spec, "3.0", "instantiationToken", token, False)]
     if spec.has_model_exchange:
         out += [f'  <ModelExchange modelIdentifier={a(spec.identifier)} needsExecutionTool="false"',

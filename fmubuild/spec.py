@@ -47,6 +47,7 @@ class ModelSpec:
     documentation: Callable[["ModelSpec", int], str] | None = None   # documentation/index.html for an FMI version
     resources: Path | None = None         # a directory copied into the FMU's resources/
     generated: Mapping[str, str] = field(default_factory=dict)   # more generated headers: file name -> text
+    directional_derivatives: bool = True  # the model has a jvp (provides directional/adjoint derivatives)
     author: str = ""
     license: str = ""
     generation_tool: str = "build.py"
@@ -110,3 +111,37 @@ def tailsitter() -> ModelSpec:
         default_experiment={"startTime": 0.0, "stopTime": 10.0, "tolerance": 1e-6, "stepSize": 0.01},
         documentation=tailsitter_documentation,
         author="tailsitter_fmu developers", license="BSD-2-Clause", generation_tool="tailsitter_fmu build.py")
+
+
+def controller() -> ModelSpec:
+    """The TailSitter's reference controller (tailsitter_fmu/controller_variables.py and
+    fmu_src/{controller,ctl_law,ctl_data}.c over the shared vehicle code): Co-Simulation only, its
+    design in resources/controller.dat (build.py writes the default one)."""
+    import sys
+
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from tailsitter_fmu import __version__
+    from tailsitter_fmu import controller_variables as C
+
+    from .documentation import controller_documentation
+
+    return ModelSpec(
+        identifier=C.MODEL_IDENTIFIER, name=C.MODEL_NAME,
+        description=("Reference flight controller of the TailSitter FMU: gain-scheduled LQR over the whole envelope "
+                     "(hover to cruise) with force-trim feedforward, wind estimate, conditional integration and the "
+                     "weathervane heading law; design and reference profiles in resources/controller.dat"),
+        version=__version__, variables=C.VARIABLES, units=V_UNITS(), states=(), dependencies=C.DEPENDENCIES,
+        integer_vr_base=C.INTEGER_VR_BASE,
+        sources=("controller.c", "ctl_law.c", "ctl_data.c") + VEHICLE_SOURCES,
+        headers=("controller.h", "ctl_law.h", "ctl_data.h") + VEHICLE_HEADERS,
+        data_header="controller.h", generated=vehicle_generated(False), directional_derivatives=False,
+        default_experiment={"startTime": 0.0, "stopTime": 35.0, "stepSize": 0.01},
+        documentation=controller_documentation,
+        author="tailsitter_fmu developers", license="BSD-2-Clause", generation_tool="tailsitter_fmu build.py")
+
+
+def V_UNITS():
+    from tailsitter_fmu.variables import UNITS
+
+    return UNITS

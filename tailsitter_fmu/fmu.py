@@ -1,12 +1,18 @@
 """Where the FMUs are: the one place that answers "which FMU do I fly when the user names none".
 
-``default_fmu()`` looks, in this order,
+``default_fmu(name)`` (``name``: ``TailSitter``, the plant, or ``TailSitterController``, the
+reference controller with its default design) looks, in this order,
 
 1. in a source checkout (this package next to ``build.py`` and ``fmu_src/``, as in ``git clone`` or
    ``pip install -e .``): ``dist/<name>.fmu``, built by running ``build.py`` in a subprocess when it
    is missing;
 2. in the installed package: the FMU that the wheel carries as package data
    (``tailsitter_fmu/data/<name>.fmu``, built from ``fmu_src/`` when the wheel was built).
+
+``loop_library()`` finds the compiled closed-loop master (fmu_src/cosim_loop.c) the same way:
+``dist/loop/<platform>/tsloop.<ext>`` in a checkout (built when missing), the wheel's
+``tailsitter_fmu/data/loop/<platform>/`` when installed, else None (flight/masters.py then runs the
+loop from Python).
 
 Nothing is ever written into site-packages: an installed package only reads its own FMU.
 The library never imports ``build.py``: the checkout's build runs as a separate process.
@@ -22,6 +28,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 CHECKOUT = PACKAGE_DIR.parent
 DATA_DIR = PACKAGE_DIR / "data"
 PLANT = "TailSitter"
+CONTROLLER = "TailSitterController"
 BUILD_TIMEOUT = 600.0  # s
 
 
@@ -65,14 +72,47 @@ def default_fmu(name: str = PLANT) -> Path:
 
     Raises ``FMUNotFound`` naming where it looked.
     """
+    if name not in (PLANT, CONTROLLER):
+        raise FMUNotFound(f"no FMU called {name!r} (known: {PLANT}, {CONTROLLER})")
     if in_checkout():
         p = checkout_fmu(name)
         if p.is_file():
             return p
         p.parent.mkdir(parents=True, exist_ok=True)
+        if name == CONTROLLER:
+            return build_in_checkout(p, ("--model", "controller", "--fmi", "2", "--platforms", "host"))
         return build_in_checkout(p)
     p = packaged_fmu(name)
     if p is not None:
         return p
     raise FMUNotFound(f"no {name}.fmu in {DATA_DIR} and no source tree to build it from; "
                       "pass the FMU's path explicitly (--fmu PATH)")
+
+
+def _host() -> tuple[str, str]:
+    """(FMI 3 platform tuple, shared-library extension) of this machine."""
+    import platform as pf
+
+    machine = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64"}.get(
+        pf.machine().lower(), pf.machine().lower())
+    system, ext = ("windows", "dll") if sys.platform.startswith("win") else (
+        ("darwin", "dylib") if sys.platform == "darwin" else ("linux", "so"))
+    return f"{machine}-{system}", ext
+
+
+def loop_library() -> Path | None:
+    """The compiled closed-loop master for this machine, or None where there is none (see the module
+    doc).  In a checkout it is built when missing; a failed build is None too (the Python master)."""
+    tup, ext = _host()
+    if in_checkout():
+        p = CHECKOUT / "dist" / "loop" / tup / f"tsloop.{ext}"
+        if p.is_file():
+            return p
+        if tup != "x86_64-linux":
+            return None
+        try:
+            return build_in_checkout(p, ("--model", "loop"))
+        except FMUNotFound:
+            return None
+    p = DATA_DIR / "loop" / tup / f"tsloop.{ext}"
+    return p if p.is_file() else None

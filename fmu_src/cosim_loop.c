@@ -1,0 +1,209 @@
+/* A small FMI 2.0 Co-Simulation master for the closed loop of the TailSitter and its controller FMU:
+ * not part of any FMU.  tailsitter_fmu/flight/closed_loop.py loads it with ctypes (build.py builds
+ * it as dist/loop/<platform>/tsloop.so) to fly scenarios at C speed.
+ *
+ * One run: load both binaries, instantiate them (the controller with the resource location of its
+ * data file), set the start values, initialise, then per communication point t_k = t0 + k h:
+ *
+ *   1. y_k   = plant outputs (observed)               [plant inputs still u_{k-1}, wind_{k-1}]
+ *   2. ctl  <- y_k; ctl doStep(t_k, h); u_k = ctl outputs   (the law samples y_k at t_k)
+ *   3. plant <- u_k, wind_k; record the plant's outputs and inputs, and the controller's outputs
+ *   4. plant doStep(t_k, h)                          (not after the last point)
+ *
+ * which is exactly the loop of flight/runner.py with the Python controller (Gauss-Seidel: the
+ * controller first).  Without a controller (ctl_library NULL) the plant flies the fixed commands
+ * `fixed` (the same master for the benchmark's plant-alone run).  Errors: non-zero, a message in
+ * r->error naming the call, the time and the FMU's own log line. */
+#if defined(_WIN32) && !defined(__USE_MINGW_ANSI_STDIO)
+#define __USE_MINGW_ANSI_STDIO 1
+#endif
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifdef _WIN32
+#include <windows.h>
+#define TSL_EXPORT __declspec(dllexport)
+typedef HMODULE Library;
+static Library lib_open(const char *path) { return LoadLibraryA(path); }
+static void *lib_sym(Library l, const char *name) { return (void *)(size_t)GetProcAddress(l, name); }
+static void lib_close(Library l) { FreeLibrary(l); }
+#else
+#include <dlfcn.h>
+#define TSL_EXPORT __attribute__((visibility("default")))
+typedef void *Library;
+static Library lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *lib_sym(Library l, const char *name) { return dlsym(l, name); }
+static void lib_close(Library l) { dlclose(l); }
+#endif
+
+typedef struct {
+    /* the FMUs: binary, GUID, resource location (file URI) and instance name */
+    const char *plant_library, *plant_guid, *plant_resources;
+    const char *ctl_library, *ctl_guid, *ctl_resources;
+    /* start values (parameters) */
+    size_t n_plant_real; const unsigned *plant_real_vr; const double *plant_real_value;
+    size_t n_plant_int; const unsigned *plant_int_vr; const int *plant_int_value;
+    size_t n_ctl_int; const unsigned *ctl_int_vr; const int *ctl_int_value;
+    /* time grid */
+    double t0, h;
+    size_t n_steps;                     /* rows: n_steps + 1 */
+    /* connections */
+    size_t n_obs; const unsigned *plant_obs_vr; const unsigned *ctl_obs_vr;   /* plant outputs -> controller */
+    const unsigned *ctl_act_vr;         /* the controller's 4 commands ... */
+    const unsigned *plant_act_vr;       /* ... into these 4 plant inputs */
+    const unsigned *plant_wind_vr;      /* 3 */
+    const double *wind;                 /* (n_steps + 1) x 3 */
+    const double *fixed;                /* 4 commands when there is no controller */
+    /* recording: row k at rec + k * rec_stride (doubles) */
+    size_t n_rec; const unsigned *plant_rec_vr; double *rec; size_t rec_stride;
+    size_t n_ctl_rec; const unsigned *ctl_rec_vr; double *ctl_rec; size_t ctl_rec_stride;
+    /* result */
+    char *error; size_t error_len;
+    size_t rows_done;
+} TslRun;
+
+typedef struct {
+    Library lib;
+    fmi2Component c;
+    const char *what;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *free_instance;
+    fmi2SetupExperimentTYPE *setup;
+    fmi2EnterInitializationModeTYPE *enter;
+    fmi2ExitInitializationModeTYPE *exit_init;
+    fmi2TerminateTYPE *terminate;
+    fmi2SetRealTYPE *set_real;
+    fmi2GetRealTYPE *get_real;
+    fmi2SetIntegerTYPE *set_integer;
+    fmi2DoStepTYPE *do_step;
+} Fmu;
+
+typedef struct {
+    char last[512];   /* the last error line an FMU logged */
+} LogSink;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    (void)category;
+    LogSink *sink = (LogSink *)env;
+    if (!sink || status < fmi2Error || !message) return;
+    char text[480];
+    va_list ap;
+    va_start(ap, message);
+    vsnprintf(text, sizeof text, message, ap);
+    va_end(ap);
+    snprintf(sink->last, sizeof sink->last, "%s: %s", instance ? instance : "?", text);
+}
+
+static int say(TslRun *r, const char *fmt, ...)
+#if defined(__GNUC__) && !defined(_WIN32)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static int say(TslRun *r, const char *fmt, ...) {
+    if (r->error && r->error_len) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(r->error, r->error_len, fmt, ap);
+        va_end(ap);
+    }
+    return 1;
+}
+
+static int load(TslRun *r, Fmu *f, const char *path, const char *what) {
+    memset(f, 0, sizeof *f);
+    f->what = what;
+    f->lib = lib_open(path);
+    if (!f->lib) return say(r, "cannot load the %s binary %s", what, path);
+#define SYM(field, name) \
+    if (!(f->field = (name##TYPE *)(size_t)lib_sym(f->lib, #name))) \
+        return say(r, "the %s binary exports no %s", what, #name);
+    SYM(instantiate, fmi2Instantiate) SYM(free_instance, fmi2FreeInstance) SYM(setup, fmi2SetupExperiment)
+    SYM(enter, fmi2EnterInitializationMode) SYM(exit_init, fmi2ExitInitializationMode) SYM(terminate, fmi2Terminate)
+    SYM(set_real, fmi2SetReal) SYM(get_real, fmi2GetReal) SYM(set_integer, fmi2SetInteger) SYM(do_step, fmi2DoStep)
+#undef SYM
+    return 0;
+}
+
+static void unload(Fmu *f) {
+    if (f->c) {
+        f->terminate(f->c);
+        f->free_instance(f->c);
+        f->c = NULL;
+    }
+    if (f->lib) lib_close(f->lib);
+    f->lib = NULL;
+}
+
+#define CALL(f, expr, name)                                                                                      \
+    if ((expr) > fmi2Warning) {                                                                                  \
+        say(r, "%s of the %s failed at t = %.6g s: %s", name, (f)->what, t,                                     \
+            sink.last[0] ? sink.last : "no log message");                                                       \
+        goto done;                                                                                               \
+    }
+
+TSL_EXPORT int tsl_run(TslRun *r) {
+    Fmu plant, ctl;
+    memset(&plant, 0, sizeof plant);
+    memset(&ctl, 0, sizeof ctl);
+    LogSink sink;
+    memset(&sink, 0, sizeof sink);
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, &sink};
+    int rc = 1;
+    double t = r->t0;
+    const int with_ctl = r->ctl_library != NULL;
+    r->rows_done = 0;
+    if (r->error && r->error_len) r->error[0] = '\0';
+    if (load(r, &plant, r->plant_library, "plant")) goto done;
+    if (with_ctl && load(r, &ctl, r->ctl_library, "controller")) goto done;
+    plant.c = plant.instantiate("plant", fmi2CoSimulation, r->plant_guid, r->plant_resources, &cb, fmi2False, fmi2False);
+    if (!plant.c) { say(r, "fmi2Instantiate of the plant failed: %s", sink.last); goto done; }
+    if (with_ctl) {
+        ctl.c = ctl.instantiate("controller", fmi2CoSimulation, r->ctl_guid, r->ctl_resources, &cb, fmi2False,
+                                fmi2False);
+        if (!ctl.c) { say(r, "fmi2Instantiate of the controller failed: %s", sink.last); goto done; }
+    }
+    CALL(&plant, plant.setup(plant.c, fmi2False, 0.0, r->t0, fmi2False, 0.0), "fmi2SetupExperiment")
+    CALL(&plant, plant.enter(plant.c), "fmi2EnterInitializationMode")
+    CALL(&plant, plant.set_real(plant.c, r->plant_real_vr, r->n_plant_real, r->plant_real_value), "fmi2SetReal")
+    CALL(&plant, plant.set_integer(plant.c, r->plant_int_vr, r->n_plant_int, r->plant_int_value), "fmi2SetInteger")
+    CALL(&plant, plant.exit_init(plant.c), "fmi2ExitInitializationMode")
+    if (with_ctl) {
+        CALL(&ctl, ctl.setup(ctl.c, fmi2False, 0.0, r->t0, fmi2False, 0.0), "fmi2SetupExperiment")
+        CALL(&ctl, ctl.enter(ctl.c), "fmi2EnterInitializationMode")
+        CALL(&ctl, ctl.set_integer(ctl.c, r->ctl_int_vr, r->n_ctl_int, r->ctl_int_value), "fmi2SetInteger")
+        CALL(&ctl, ctl.exit_init(ctl.c), "fmi2ExitInitializationMode")
+    }
+    double y[64], u[4];
+    if (r->n_obs > 64) { say(r, "%zu observed outputs: at most 64", r->n_obs); goto done; }
+    for (size_t k = 0; k <= r->n_steps; k++) {
+        t = r->t0 + (double)k * r->h;
+        if (with_ctl) {
+            CALL(&plant, plant.get_real(plant.c, r->plant_obs_vr, r->n_obs, y), "fmi2GetReal")
+            CALL(&ctl, ctl.set_real(ctl.c, r->ctl_obs_vr, r->n_obs, y), "fmi2SetReal")
+            CALL(&ctl, ctl.do_step(ctl.c, t, r->h, fmi2True), "fmi2DoStep")
+            CALL(&ctl, ctl.get_real(ctl.c, r->ctl_act_vr, 4, u), "fmi2GetReal")
+            if (r->n_ctl_rec)
+                CALL(&ctl, ctl.get_real(ctl.c, r->ctl_rec_vr, r->n_ctl_rec, r->ctl_rec + k * r->ctl_rec_stride),
+                     "fmi2GetReal")
+        } else {
+            memcpy(u, r->fixed, sizeof u);
+        }
+        CALL(&plant, plant.set_real(plant.c, r->plant_act_vr, 4, u), "fmi2SetReal")
+        CALL(&plant, plant.set_real(plant.c, r->plant_wind_vr, 3, r->wind + 3 * k), "fmi2SetReal")
+        if (r->n_rec)
+            CALL(&plant, plant.get_real(plant.c, r->plant_rec_vr, r->n_rec, r->rec + k * r->rec_stride), "fmi2GetReal")
+        r->rows_done = k + 1;
+        if (k < r->n_steps) CALL(&plant, plant.do_step(plant.c, t, r->h, fmi2True), "fmi2DoStep")
+    }
+    rc = 0;
+done:
+    unload(&ctl);
+    unload(&plant);
+    return rc;
+}

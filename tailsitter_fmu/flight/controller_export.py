@@ -1,0 +1,226 @@
+"""The controller FMU's data file (``resources/controller.dat``, docs/controller_fmu.md): the Python
+design of ``flight/control.py`` (trim table, gain schedule, limits, heading law) and the reference
+profiles of scenarios, written for the C law of ``fmu_src/ctl_law.c``; and a controller FMU with
+another data file, made from a built one without a compiler.
+
+Format, version 1 (all integers and floats little-endian)::
+
+    magic "TSCTLDAT" | u32 version | u32 number of blocks | blocks | u32 CRC-32 of everything before
+    block: u8 kind ('d': float64 table, 's': UTF-8 text) | u8 name length | name | u32 rows | u32 cols
+           | rows x cols float64 (row-major) for 'd', rows bytes for 's' (cols = 1)
+
+Blocks: ``vehicle`` (1 x N, the vehicle parameters the law was designed on) with ``vehicle.names``,
+``settings`` (1 x 14, SETTINGS) with ``settings.names``, ``trim`` (n x 4: V, theta, omega, delta),
+``gains`` (n x 61: V, then K row-major 4 x 15), ``profile.1`` ... ``profile.P`` (rows x 14,
+PROFILE_COLUMNS) each with ``profile.k.name``, and the texts ``plant_guid`` and ``description``.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import struct
+import zipfile
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..controller_variables import DATA_FILE
+from ..variables import VEHICLE_PARAMETERS
+from .control import NZ, Controller, GainSchedule
+from .heading import HeadingLaw
+from .plan import Plan
+from .settings import Scenario
+
+MAGIC = b"TSCTLDAT"
+VERSION = 1
+SETTINGS: tuple[str, ...] = ("omega_min", "wind_tau", "position_clip", "integral_clip", "weathervane", "engage_speed",
+                             "release_speed", "dead_band_deg", "max_rate_deg", "max_accel_deg", "time_constant",
+                             "wind_filter", "blend_start", "blend_end")
+PROFILE_COLUMNS: tuple[str, ...] = ("t", "pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e",
+                                    "acc_d", "yaw", "yaw_rate", "cut", "phase")
+MAX_PROFILES = 64
+MAX_BYTES = 64 * 1024 * 1024
+RESOURCE = f"resources/{DATA_FILE}"
+
+
+class ControllerDataError(ValueError):
+    """A data file that the controller FMU would refuse, or a design that cannot be written."""
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A reference profile: the plan of a scenario at its communication points (PROFILE_COLUMNS)."""
+
+    name: str
+    rows: np.ndarray  # (n, 14)
+
+
+@dataclass(frozen=True)
+class ControllerData:
+    """A data file, read back (``read``)."""
+
+    vehicle: dict[str, float]
+    settings: dict[str, float]
+    trim: np.ndarray
+    gains: np.ndarray
+    profiles: tuple[Profile, ...]
+    plant_guid: str
+    description: str
+
+    @property
+    def V(self) -> np.ndarray:
+        return self.gains[:, 0]
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.gains[:, 1:].reshape(-1, 4, NZ)
+
+
+def profile(sc: Scenario, pl: Plan) -> Profile:
+    """The profile of a scenario's plan: what the Python runner hands its controller at every step."""
+    rows = np.column_stack([pl.t, pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate, pl.cut.astype(float),
+                            np.asarray(pl.phase, dtype=float)])
+    name = sc.common.name or sc.kind
+    return Profile(name=name[:47], rows=np.ascontiguousarray(rows, dtype=float))
+
+
+def settings_of(ctl: Controller) -> dict[str, float]:
+    law: HeadingLaw = ctl.heading.law
+    return {"omega_min": ctl.omega_min, "wind_tau": ctl.wind_tau, "position_clip": ctl.position_clip,
+            "integral_clip": ctl.integral_clip, "weathervane": 1.0 if law.weathervane else 0.0,
+            "engage_speed": law.engage_speed, "release_speed": law.release_speed, "dead_band_deg": law.dead_band_deg,
+            "max_rate_deg": law.max_rate_deg, "max_accel_deg": law.max_accel_deg,
+            "time_constant": law.time_constant, "wind_filter": law.wind_filter, "blend_start": law.blend_start,
+            "blend_end": law.blend_end}
+
+
+def _block_d(name: str, a: np.ndarray) -> bytes:
+    a = np.ascontiguousarray(np.atleast_2d(np.asarray(a, dtype=float)))
+    if not np.all(np.isfinite(a)):
+        i = int(np.flatnonzero(~np.isfinite(a.ravel()))[0])
+        raise ControllerDataError(f"table {name!r}: row {i // a.shape[1] + 1}, column {i % a.shape[1] + 1} is not "
+                                  f"finite ({a.ravel()[i]!r})")
+    nb = name.encode()
+    return struct.pack("<cB", b"d", len(nb)) + nb + struct.pack("<II", *a.shape) + a.astype("<f8").tobytes()
+
+
+def _block_s(name: str, text: str) -> bytes:
+    nb, tb = name.encode(), text.encode("utf-8")
+    return struct.pack("<cB", b"s", len(nb)) + nb + struct.pack("<II", len(tb), 1) + tb
+
+
+def controller_data(ctl: Controller, profiles: Sequence[Profile], plant_guid: str = "",
+                    description: str = "") -> bytes:
+    """The data file of the Python controller ``ctl`` (its schedule, limits and heading law: the law
+    the C controller then flies) with the reference ``profiles`` (profile k = profiles[k - 1])."""
+    if len(profiles) > MAX_PROFILES:
+        raise ControllerDataError(f"{len(profiles)} profiles: at most {MAX_PROFILES}")
+    sched: GainSchedule = ctl.schedule
+    p: Mapping[str, float] = ctl.ftrim._p
+    s = settings_of(ctl)
+    blocks = [
+        _block_s("vehicle.names", ",".join(VEHICLE_PARAMETERS)),
+        _block_d("vehicle", [[float(p[k]) for k in VEHICLE_PARAMETERS]]),
+        _block_s("settings.names", ",".join(SETTINGS)),
+        _block_d("settings", [[float(s[k]) for k in SETTINGS]]),
+        _block_d("trim", np.column_stack([sched.trim.V, sched.trim.theta, sched.trim.omega, sched.trim.delta])),
+        _block_d("gains", np.column_stack([sched.V, sched.K.reshape(len(sched.V), -1)])),
+    ]
+    for k, prof in enumerate(profiles, start=1):
+        rows = np.asarray(prof.rows, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != len(PROFILE_COLUMNS) or rows.shape[0] < 1:
+            raise ControllerDataError(f"profile {k} ({prof.name}): shape {rows.shape}, expected (n, "
+                                      f"{len(PROFILE_COLUMNS)})")
+        if rows.shape[0] > 1 and not np.all(np.diff(rows[:, 0]) > 0):
+            raise ControllerDataError(f"profile {k} ({prof.name}): the times must increase")
+        blocks += [_block_d(f"profile.{k}", rows), _block_s(f"profile.{k}.name", prof.name)]
+    blocks += [_block_s("plant_guid", plant_guid), _block_s("description", description)]
+    body = MAGIC + struct.pack("<II", VERSION, len(blocks)) + b"".join(blocks)
+    out = body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
+    if len(out) > MAX_BYTES:
+        raise ControllerDataError(f"{len(out)} bytes: more than the {MAX_BYTES} a controller reads")
+    return out
+
+
+def read(data: bytes) -> ControllerData:
+    """Parses a data file with the C reader's structural checks (magic, version, CRC, shapes)."""
+    if len(data) < 20 or data[:8] != MAGIC:
+        raise ControllerDataError("not a controller data file (bad magic or truncated)")
+    (crc,) = struct.unpack_from("<I", data, len(data) - 4)
+    if crc != zlib.crc32(data[:-4]) & 0xFFFFFFFF:
+        raise ControllerDataError("checksum mismatch: the file is truncated or corrupted")
+    version, n = struct.unpack_from("<II", data, 8)
+    if version != VERSION:
+        raise ControllerDataError(f"format version {version}, this package reads version {VERSION}")
+    pos, blocks = 16, {}
+    for _ in range(n):
+        kind, nl = struct.unpack_from("<cB", data, pos)
+        name = data[pos + 2:pos + 2 + nl].decode()
+        rows, cols = struct.unpack_from("<II", data, pos + 2 + nl)
+        pos += 10 + nl
+        size = rows * cols * 8 if kind == b"d" else rows
+        if pos + size > len(data) - 4:
+            raise ControllerDataError(f"block {name!r} runs past the end of the file")
+        raw = data[pos:pos + size]
+        blocks[name] = np.frombuffer(raw, "<f8").reshape(rows, cols).copy() if kind == b"d" else raw.decode("utf-8")
+        pos += size
+    names = blocks["vehicle.names"].split(",")
+    k = 1
+    profiles = []
+    while f"profile.{k}" in blocks:
+        profiles.append(Profile(blocks.get(f"profile.{k}.name", ""), blocks[f"profile.{k}"]))
+        k += 1
+    return ControllerData(vehicle=dict(zip(names, blocks["vehicle"][0].tolist())),
+                          settings=dict(zip(blocks["settings.names"].split(","), blocks["settings"][0].tolist())),
+                          trim=blocks["trim"], gains=blocks["gains"], profiles=tuple(profiles),
+                          plant_guid=blocks.get("plant_guid", ""), description=blocks.get("description", ""))
+
+
+def read_fmu(fmu: str | Path) -> ControllerData:
+    """The data file inside a controller FMU."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return read(z.read(RESOURCE))
+    except KeyError:
+        raise ControllerDataError(f"{fmu}: no {RESOURCE}") from None
+
+
+def write_fmu(base: str | Path, data: bytes, out: str | Path) -> Path:
+    """A copy of the controller FMU ``base`` whose resources/controller.dat is ``data`` (everything else
+    byte for byte); written atomically (a failure leaves no file at ``out``)."""
+    base, out = Path(base), Path(out)
+    read(data)  # never package a file the FMU would refuse on structure
+    try:
+        src = zipfile.ZipFile(base)
+    except (OSError, zipfile.BadZipFile) as e:
+        raise ControllerDataError(f"{base}: not a readable FMU ({e})") from None
+    with src:
+        if "modelDescription.xml" not in src.namelist():
+            raise ControllerDataError(f"{base}: no modelDescription.xml: not an FMU")
+        if b'modelName="TailSitterController"' not in src.read("modelDescription.xml"):
+            raise ControllerDataError(f"{base}: not a TailSitterController FMU")
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                if item.filename != RESOURCE:
+                    dst.writestr(item, src.read(item.filename))
+            dst.writestr(RESOURCE, data)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
+    try:
+        tmp.write_bytes(buf.getvalue())
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def heading_degrees(rows: np.ndarray) -> float:
+    """The largest heading change of a profile, in degrees (for summaries)."""
+    yaw = rows[:, PROFILE_COLUMNS.index("yaw")]
+    return math.degrees(float(yaw.max() - yaw.min())) if yaw.size else 0.0
