@@ -89,6 +89,16 @@ def default_fmu(name: str = PLANT) -> Path:
                       "pass the FMU's path explicitly (--fmu PATH)")
 
 
+def controller_for(plant: str | Path | None) -> Path:
+    """The controller FMU to fly a plant with: the TailSitterController.fmu beside the plant FMU when
+    there is one (build.py writes them together), else ``default_fmu(CONTROLLER)``."""
+    if plant is not None:
+        p = Path(plant).with_name(f"{CONTROLLER}.fmu")
+        if p.is_file():
+            return p
+    return default_fmu(CONTROLLER)
+
+
 def _host() -> tuple[str, str]:
     """(FMI 3 platform tuple, shared-library extension) of this machine."""
     import platform as pf

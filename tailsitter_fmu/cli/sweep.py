@@ -26,6 +26,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="workers of the local cluster (default 2; 0 = run in this process)")
     p.add_argument("--fmu", metavar="PATH", help="the FMU (default dist/TailSitter.fmu, built if missing)")
+    p.add_argument("--controller-fmu", metavar="PATH",
+                   help="the controller FMU scenario runs fly through (default dist/TailSitterController.fmu; "
+                        "[scenario] controller_fmu = false flies the Python controller)")
     p.add_argument("--resume", action="store_true", help="require a journal in DIR and continue it")
     p.add_argument("--retry-failed", action="store_true", help="also redo the runs the journal has as failed")
     p.add_argument("--keep-trajectories", action="store_true",
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     where = args.scheduler or ("this process" if args.workers == 0 else f"a local cluster of {args.workers} workers")
     print(f"study {study.name} ({study.kind}): {study.n_runs} runs on {where}", file=sys.stderr)
     try:
-        res = run_study(study, args.out, fmu=args.fmu, scheduler=args.scheduler, workers=args.workers,
+        res = run_study(study, args.out, fmu=args.fmu, controller_fmu=args.controller_fmu, scheduler=args.scheduler, workers=args.workers,
                         resume=True if args.resume else None, retry_failed=args.retry_failed,
                         keep_trajectories=args.keep_trajectories, limit=args.limit,
                         progress=not args.no_progress, connect_timeout=args.connect_timeout,

@@ -87,13 +87,18 @@ def loop_library() -> Path | None:
     return find()
 
 
-def _resolve(fmu: str | Path | Unpacked | None, name: str) -> tuple[Unpacked, bool]:
+def _resolve(fmu: str | Path | Unpacked | None, name: str, plant: Unpacked | None = None) -> tuple[Unpacked, bool]:
     if isinstance(fmu, Unpacked):
         return fmu, False
-    from ..fmu import FMUNotFound, default_fmu
+    from ..fmu import FMUNotFound, controller_for, default_fmu
 
     try:
-        path = Path(fmu) if fmu is not None else default_fmu(name)
+        if fmu is not None:
+            path = Path(fmu)
+        elif name == CONTROLLER:   # the controller beside the plant FMU, else the default one
+            path = controller_for(plant.path if plant is not None else None)
+        else:
+            path = default_fmu(name)
     except FMUNotFound as e:
         raise FlightError(str(e)) from None
     return unpack(path), True
@@ -152,7 +157,7 @@ def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, controller: str 
     plant, owns_plant = _resolve(fmu, "TailSitter")
     try:
         d = design(sc, plant, prepared)
-        ctl, owns_ctl = _resolve(controller, CONTROLLER)
+        ctl, owns_ctl = _resolve(controller, CONTROLLER, plant)
         try:
             result = fly(d, plant, ctl, master)
         finally:

@@ -67,6 +67,18 @@ class TrimTable:
 
     @staticmethod
     def build(params: Mapping[str, float], n: int = 4000) -> "TrimTable":
+        """The table of a vehicle (memoised per process by the parameter values: a sweep's nominal
+        design builds it once)."""
+        key = (tuple(float(params[k]) for k in PARAMETERS), int(n))
+        table = _TRIM_TABLES.get(key)
+        if table is None:
+            if len(_TRIM_TABLES) >= 64:
+                _TRIM_TABLES.pop(next(iter(_TRIM_TABLES)))
+            table = _TRIM_TABLES[key] = TrimTable._build(params, n)
+        return table
+
+    @staticmethod
+    def _build(params: Mapping[str, float], n: int) -> "TrimTable":
         theta = np.radians(np.linspace(90.0, 0.5, n))
         r = trim(theta, params)
         # the branch connected to hover: walk down from 90 deg while V grows
@@ -133,7 +145,22 @@ def augmented(lin: Linearization) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
+_TRIM_TABLES: dict[tuple, "TrimTable"] = {}
+_GAINS: dict[bytes, np.ndarray] = {}
+
+
 def lqr(lin: Linearization, weights: Weights) -> np.ndarray:
+    """K of the LQR at ``lin`` (memoised per process by A, B and the weights)."""
+    key = hashlib.sha256(lin.A.tobytes() + lin.B.tobytes() + repr(weights).encode()).digest()
+    K = _GAINS.get(key)
+    if K is None:
+        if len(_GAINS) >= 4096:
+            _GAINS.pop(next(iter(_GAINS)))
+        K = _GAINS[key] = _lqr(lin, weights)
+    return K.copy()
+
+
+def _lqr(lin: Linearization, weights: Weights) -> np.ndarray:
     A, B = augmented(lin)
     Q, R = weights.Q(), weights.R()
     try:

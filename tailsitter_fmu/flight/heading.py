@@ -153,3 +153,45 @@ class Weathervane:
         if goal == 0.0 and abs(self.offset) < 1e-9 and abs(self.rate) < 1e-9:
             self.offset = self.rate = 0.0
         return yaw_ref + self.offset, yaw_rate_ref + self.rate
+
+    def run(self, vel_ref: Sequence[Sequence[float]], yaw_ref: Sequence[float], yaw_rate_ref: Sequence[float],
+            wind: Sequence[Sequence[float]], dt: float) -> list[float]:
+        """The headings of ``__call__`` over a whole sequence (one call per sample), from the current
+        state: the same arithmetic in one loop (bitwise the same results, a few times faster)."""
+        law = self.law
+        if not law.weathervane:
+            return [float(y) for y in yaw_ref]
+        tau, rel, eng, band = law.wind_filter, law.release_speed, law.engage_speed, math.radians(law.dead_band_deg)
+        b0, b1, tc = law.blend_start, law.blend_end, law.time_constant
+        r_max, a_max = math.radians(law.max_rate_deg), math.radians(law.max_accel_deg)
+        wn_f, we_f, started, target, engaged = self.wind_n, self.wind_e, self.started, self.target, self.engaged
+        offset, rate = self.offset, self.rate
+        pi, tau2, hypot, atan2, cos = math.pi, 2.0 * math.pi, math.hypot, math.atan2, math.cos
+        out = []
+        for v, y, w in zip(vel_ref, yaw_ref, wind):
+            wn, we = float(w[0]), float(w[1])
+            if not started:
+                wn_f, we_f, target, started = wn, we, float(y), True
+            else:
+                k = dt / (tau + dt)
+                wn_f += k * (wn - wn_f)
+                we_f += k * (we - we_f)
+            vn, ve = float(v[0]), float(v[1])
+            an, ae = vn - wn_f, ve - we_f
+            engaged = hypot(an, ae) >= (rel if engaged else eng)
+            if engaged:
+                psi_air = atan2(ae, an)
+                if abs((psi_air - target + pi) % tau2 - pi) > band:
+                    target = psi_air
+            x = (hypot(vn, ve) - b0) / (b1 - b0)
+            s = 1.0 if x <= 0.0 else (0.0 if x >= 1.0 else 0.5 * (1.0 + cos(pi * x)))
+            goal = s * ((target - y + pi) % tau2 - pi)
+            r_cmd = min(max(((goal - offset + pi) % tau2 - pi) / tc, -r_max), r_max)
+            rate += min(max(r_cmd - rate, -a_max * dt), a_max * dt)
+            offset += rate * dt
+            if goal == 0.0 and abs(offset) < 1e-9 and abs(rate) < 1e-9:
+                offset = rate = 0.0
+            out.append(y + offset)
+        self.wind_n, self.wind_e, self.started, self.target, self.engaged = wn_f, we_f, started, target, engaged
+        self.offset, self.rate = offset, rate
+        return out

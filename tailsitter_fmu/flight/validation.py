@@ -4,6 +4,7 @@ speeds inside the phi-trim envelope, the bank of a turn, and what the controller
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Mapping
 
@@ -34,13 +35,18 @@ def planned_heading(sc: Scenario, pl: Plan) -> np.ndarray:
     no turbulence): the plan's, or the heading law's (flight/heading.py) when it weathervanes."""
     if not sc.controller.weathervane or not np.any(pl.wind_mean):
         return pl.yaw
-    law = Weathervane(sc.controller)
-    dt = sc.step
-    out = np.empty(pl.t.size)
-    vel, yaw, rate, wind = pl.vel.tolist(), pl.yaw.tolist(), pl.yaw_rate.tolist(), pl.wind_mean.tolist()
-    for k in range(pl.t.size):
-        out[k] = law(vel[k], yaw[k], rate[k], wind[k], dt)[0]
-    return out
+    key = hashlib.sha1(repr((sc.controller, sc.step)).encode() + pl.vel.tobytes() + pl.yaw.tobytes()
+                       + pl.yaw_rate.tobytes() + pl.wind_mean.tobytes()).digest()
+    if key not in _HEADINGS:   # a run validates the simulated and the design vehicle on the same plan
+        if len(_HEADINGS) >= 8:
+            _HEADINGS.pop(next(iter(_HEADINGS)))
+        law = Weathervane(sc.controller)
+        _HEADINGS[key] = np.array(law.run(pl.vel.tolist(), pl.yaw.tolist(), pl.yaw_rate.tolist(),
+                                          pl.wind_mean.tolist(), sc.step))
+    return _HEADINGS[key].copy()
+
+
+_HEADINGS: dict[bytes, np.ndarray] = {}
 
 
 def _tailwind(sc: Scenario, pl: Plan) -> None:

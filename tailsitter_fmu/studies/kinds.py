@@ -73,6 +73,8 @@ class ScenarioSpec:
     [parameters]; a robustness study) or on each run's ``"perturbed"`` vehicle.
     ``success_max_position_error``: a run is a success (figure ``success`` = 1) when the flight
     completes and its largest position error from the reference stays below this (m).
+    ``controller_fmu``: fly through the controller FMU (the law in C, ``flight/closed_loop.py``; the
+    default) or, false, with the Python controller of ``flight/control.py`` (the reference).
     """
 
     name: str = "transition"
@@ -80,6 +82,7 @@ class ScenarioSpec:
     design: str = "nominal"
     success_max_position_error: float = 2.0
     base_dir: str = "."
+    controller_fmu: bool = True
 
 
 SCENARIO_DESIGNS = ("nominal", "perturbed")
@@ -104,6 +107,10 @@ class Kind:
     needs_fmu: bool = False
     trajectories: bool = False
 
+    def needs_controller(self, spec: Any) -> bool:
+        """Does a run fly through the controller FMU (which the sweep then ships to the workers)?"""
+        return False
+
     def inputs(self, spec: Any) -> dict[str, float]:
         """Numeric settings of the computation that a [vary] entry may name (beside parameters)."""
         return {}
@@ -125,8 +132,9 @@ class Kind:
     def validate(self, spec: Any, overrides: Mapping[str, float], err: Err) -> None:
         """Check the computation on the nominal vehicle; raise StudyError via ``err``."""
 
-    def evaluate(self, task: "Task", fmu: Any) -> Outcome:
-        """Run one task (``fmu``: an Unpacked FMU for kinds that need one, else None)."""
+    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
+        """Run one task (``fmu``: an Unpacked FMU for kinds that need one, else None; ``controller``:
+        the Unpacked controller FMU for kinds that need it)."""
         raise NotImplementedError
 
 
@@ -153,7 +161,7 @@ class TrimKind(Kind):
         except TrimInputError as e:
             raise err(str(e), "trim") from None
 
-    def evaluate(self, task: "Task", fmu: Any) -> Outcome:
+    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
         from ..trim import theta_grid, trim
 
         spec, overrides = task.spec, task.overrides
@@ -231,7 +239,7 @@ class FmuKind(Kind):
         except RunFailed as e:
             raise err(f"{e} for the nominal vehicle", "fmu", "theta_deg") from None
 
-    def evaluate(self, task: "Task", fmu: Any) -> Outcome:
+    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
         from ..simulation import RECORD_DEFAULT, simulate
 
         spec, overrides, keep = task.spec, task.overrides, task.keep_trajectory
@@ -372,6 +380,8 @@ class ScenarioKind(Kind):
     def validate(self, spec: ScenarioSpec, overrides: Mapping[str, float], err: Err) -> None:
         from ..flight import scenarios
 
+        if not isinstance(spec.controller_fmu, bool):
+            raise err(f"controller_fmu = {spec.controller_fmu!r} must be true or false", "scenario", "controller_fmu")
         if spec.design not in SCENARIO_DESIGNS:
             raise err(f"design = {spec.design!r} must be one of {', '.join(SCENARIO_DESIGNS)}", "scenario", "design")
         if not spec.success_max_position_error > 0:
@@ -400,13 +410,22 @@ class ScenarioKind(Kind):
         except scenarios.ScenarioError as e:
             raise err(str(e), "scenario") from None
 
-    def evaluate(self, task: "Task", fmu: Any) -> Outcome:
+    def needs_controller(self, spec: ScenarioSpec) -> bool:
+        return bool(spec.controller_fmu)
+
+    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
         from ..flight import scenarios
 
         spec, keep = task.spec, task.keep_trajectory
         sc = self.scenario(spec)
         design = None if spec.design == "perturbed" else dict(task.nominal)
-        res = scenarios.run(sc, fmu=fmu, params=dict(task.overrides), design_params=design)
+        if spec.controller_fmu:   # the law in the controller FMU, a data file per run (flight/closed_loop.py)
+            from ..flight import closed_loop
+
+            res = closed_loop.run(sc, fmu=fmu, controller=controller, params=dict(task.overrides),
+                                  design_params=design)
+        else:
+            res = scenarios.run(sc, fmu=fmu, params=dict(task.overrides), design_params=design)
         f = {k: float(v) for k, v in res.metrics.items()}
         r = res.result
         f["peak_elevon_deg"] = float(np.degrees(max(np.abs(r["delta1"]).max(), np.abs(r["delta2"]).max())))

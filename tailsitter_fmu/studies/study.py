@@ -642,7 +642,7 @@ def _computation(kind: str, data: object, err: Err, source: str | None) -> Any:
 
 
 def _scenario_spec(data: Mapping[str, Any], err: Err, source: str | None) -> ScenarioSpec:
-    simple = ("name", "design", "success_max_position_error")
+    simple = ("name", "design", "success_max_position_error", "controller_fmu")
     settings: dict[str, Any] = {}
     kwargs: dict[str, Any] = {"base_dir": str(Path(source).parent) if source else "."}
     for k, v in data.items():
@@ -655,6 +655,11 @@ def _scenario_spec(data: Mapping[str, Any], err: Err, source: str | None) -> Sce
             kwargs[k] = v
         elif k == "success_max_position_error":
             kwargs[k] = _finite(v, err, "scenario", k)
+        elif k == "controller_fmu":
+            if not isinstance(v, bool):
+                raise err(f"{k} = {v!r} must be true (the controller FMU) or false (the Python controller)",
+                          "scenario", k)
+            kwargs[k] = v
         else:
             raise err(f"unknown key {k!r}{suggest(k, simple)}; keys: {', '.join(simple)}, and tables "
                       "[scenario.<table>] overriding the scenario's own (gust, transition, ...)", "scenario", k)

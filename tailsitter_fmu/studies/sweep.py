@@ -22,6 +22,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import csv
+import dataclasses
 import hashlib
 import io
 import json
@@ -74,6 +75,7 @@ class FmuBlob:
     sha256: str
     data: bytes = field(repr=False)
     name: str = "TailSitter.fmu"
+    controller: "FmuBlob | None" = None   # the controller FMU, for runs that fly through it
 
     @classmethod
     def from_path(cls, path: str | Path) -> "FmuBlob":
@@ -101,8 +103,9 @@ def _cleanup() -> None:
 atexit.register(_cleanup)
 
 
-def worker_fmu(blob: FmuBlob):
-    """The extracted FMU of ``blob`` in this process: extracted on first use, then reused."""
+def worker_fmu(blob: FmuBlob, count: bool = True):
+    """The extracted FMU of ``blob`` in this process: extracted on first use, then reused (``count``:
+    in the extraction count the records carry, that of the plant)."""
     global _EXTRACTIONS
     u = _CACHE.get(blob.sha256)
     if u is None:
@@ -114,7 +117,7 @@ def worker_fmu(blob: FmuBlob):
         path.write_bytes(blob.data)  # kept: the controller's linearisation cache hashes it
         u = unpack(path)
         _CACHE[blob.sha256] = u
-        _EXTRACTIONS += 1
+        _EXTRACTIONS += 1 if count else 0
     return u
 
 
@@ -176,7 +179,10 @@ def execute(task: Task, blob: FmuBlob | None = None) -> dict:
                            "error": None, "trajectory": None}
     try:
         fmu = worker_fmu(blob) if impl.needs_fmu else None
-        res = impl.evaluate(task, fmu)
+        if blob is not None and blob.controller is not None and impl.needs_controller(task.spec):
+            res = impl.evaluate(task, fmu, worker_fmu(blob.controller, count=False))
+        else:
+            res = impl.evaluate(task, fmu)
         figs = {f: res.figures.get(f, float("nan")) for f in task.figures}
         missing = [f for f in task.figures if f not in res.figures]
         bad = [f for f, v in figs.items() if not (isinstance(v, float) and math.isfinite(v))]
@@ -196,11 +202,31 @@ def execute(task: Task, blob: FmuBlob | None = None) -> dict:
     return out
 
 
-def run_serial(study: Study, fmu: str | Path | None = None, runs: Sequence | None = None) -> list[RunRecord]:
+def study_blob(study: Study, fmu: str | Path | None = None,
+               controller_fmu: str | Path | None = None) -> FmuBlob | None:
+    """The FMU(s) a study's runs need: the plant, and the controller FMU when they fly through it."""
+    impl = study.kind_impl
+    if not impl.needs_fmu:
+        return None
+    blob = FmuBlob.from_path(fmu if fmu is not None else default_fmu())
+    if impl.needs_controller(study.computation):
+        if controller_fmu is None:
+            from ..fmu import FMUNotFound, controller_for
+
+            try:
+                controller_fmu = controller_for(fmu)
+            except FMUNotFound as e:
+                raise SweepError(str(e)) from None
+        blob = dataclasses.replace(blob, controller=FmuBlob.from_path(controller_fmu))
+    return blob
+
+
+def run_serial(study: Study, fmu: str | Path | None = None, runs: Sequence | None = None,
+               controller_fmu: str | Path | None = None) -> list[RunRecord]:
     """Every run (or ``runs``) of ``study`` in this process, in plan order; no files written."""
     study.validate()
     plan = study.plan() if runs is None else list(runs)
-    blob = FmuBlob.from_path(fmu if fmu is not None else default_fmu()) if study.kind_impl.needs_fmu else None
+    blob = study_blob(study, fmu, controller_fmu)
     values = {r.id: r.values for r in plan}
     return [_record(execute(t, blob), values[t.id]) for t in study.tasks(plan)]
 
@@ -211,12 +237,12 @@ def _record(d: dict, values: dict[str, float]) -> RunRecord:
                      elapsed=d["elapsed"])
 
 
-def default_fmu() -> Path:
+def default_fmu(name: str = "TailSitter") -> Path:
     """The library's default FMU (``tailsitter_fmu.fmu.default_fmu``), failures as SweepError."""
     from ..fmu import FMUNotFound, default_fmu as dflt
 
     try:
-        return dflt()
+        return dflt(name)
     except FMUNotFound as e:
         raise SweepError(str(e)) from None
 
@@ -529,7 +555,8 @@ def _prepare_out(out: Path) -> None:
     check_writable(out / RESULTS_CSV)
 
 
-def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = None, scheduler: str | None = None,
+def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = None,
+              controller_fmu: str | Path | None = None, scheduler: str | None = None,
               workers: int = 2, client: Any = None, resume: bool | None = None, retry_failed: bool = False,
               keep_trajectories: bool = False, limit: int | None = None, progress: bool = False,
               plot: bool = True, connect_timeout: float = 15.0, log: Callable[[str], None] | None = None
@@ -551,10 +578,9 @@ def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = Non
         raise SweepError(f"limit = {limit!r} must be an integer >= 0")
     plan = study.plan()
     impl = study.kind_impl
-    blob = None
-    if impl.needs_fmu:
-        blob = FmuBlob.from_path(fmu if fmu is not None else default_fmu())
-    fingerprint = study.fingerprint(extra=blob.sha256 if blob else "")
+    blob = study_blob(study, fmu, controller_fmu)
+    extra = (blob.sha256 + (f"+{blob.controller.sha256}" if blob.controller else "")) if blob else ""
+    fingerprint = study.fingerprint(extra=extra)
     out = Path(out_dir)
     if resume is False and (out / JOURNAL).exists():
         raise SweepError(f"{str(out)!r} already holds a sweep journal (resume it, or use another directory)")
