@@ -1,0 +1,294 @@
+"""TailSitterController.fmu as an FMU: its modelDescriptions, its data file (resources/controller.dat:
+strict validation, every refusal naming the file and the problem), its semantics (a sample at the
+start of each step, outputs held, no feedthrough; profile or command inputs), FMU states that
+continue bitwise, and the `controller` command that re-designs it for another vehicle."""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from tailsitter_fmu import controller_variables as CV
+from tailsitter_fmu.flight import controller_export as X
+from tailsitter_fmu.flight import scenarios
+from tailsitter_fmu.flight.masters import ControllerInstance
+from tailsitter_fmu.parameters import default_parameters, hover_omega
+from tailsitter_fmu.simulation import FMUError, unpack
+from tailsitter_fmu.variables import VEHICLE_PARAMETERS
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def ctl_fmus(fmu_path: Path) -> dict[int, Path]:
+    return {2: fmu_path.with_name("TailSitterController.fmu"), 3: fmu_path.with_name("TailSitterController-fmi3.fmu")}
+
+
+@pytest.fixture(scope="module")
+def ctl(ctl_fmus):
+    u = unpack(ctl_fmus[2])
+    yield u
+    u.close()
+
+
+@pytest.fixture(scope="module")
+def data(ctl_fmus) -> bytes:
+    with zipfile.ZipFile(ctl_fmus[2]) as z:
+        return z.read("resources/controller.dat")
+
+
+@pytest.fixture(scope="module")
+def transition(unpacked) -> scenarios.ScenarioResult:
+    return scenarios.run(scenarios.load("transition"), fmu=unpacked)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_model_descriptions_are_valid_and_follow_the_table(ctl_fmus, version: int) -> None:
+    fmu = ctl_fmus[version]
+    assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    assert md.modelExchange is None and md.coSimulation is not None
+    assert not md.coSimulation.providesDirectionalDerivative and md.coSimulation.canGetAndSetFMUstate
+    got = {v.name: (v.valueReference, v.causality) for v in md.modelVariables if v.name != "time"}
+    assert got == {v.name: (v.vr, v.causality) for v in CV.VARIABLES}
+    outs = [u for u in md.outputs]
+    assert outs and all(not u.dependencies for u in outs)   # no direct feedthrough
+    names = zipfile.ZipFile(fmu).namelist()
+    assert "resources/controller.dat" in names and "sources/ctl_law.c" in names and "sources/vehicle_eqs.h" in names
+
+
+def test_the_connections_are_one_to_one_by_name() -> None:
+    from tailsitter_fmu import variables as V
+
+    assert set(CV.OBSERVED) <= set(V.OUTPUTS) and set(CV.ACTUATORS) <= set(V.INPUTS)
+    assert [v for v in CV.OUTPUTS if v in V.INPUTS] == list(CV.ACTUATORS)
+
+
+def test_the_default_data_file_is_the_python_design(data: bytes) -> None:
+    d = X.read(data)
+    p = default_parameters()
+    assert d.vehicle == {k: float(p[k]) for k in VEHICLE_PARAMETERS}
+    assert [prof.name for prof in d.profiles] == ["transition", "hover-gust", "climbing-turn", "deadstick"]
+    assert d.settings["weathervane"] == 1.0 and d.settings["position_clip"] == 3.0 and d.settings["wind_tau"] == 0.0
+    assert np.all(np.diff(d.V) > 0) and d.V[0] == 0.0 and d.V[-1] >= 14.0
+    assert d.trim[0, 2] == pytest.approx(hover_omega(p), rel=1e-9)   # hover trim: omega of phi-trim at 90 deg
+    assert d.K.shape == (d.V.size, 4, 15)
+
+
+# --- the data file: refusals ----------------------------------------------------------------------------
+
+def blocks(data: bytes) -> list[tuple[bytes, str, int, int, bytes]]:
+    out, pos = [], 16
+    (n,) = struct.unpack_from("<I", data, 12)
+    for _ in range(n):
+        kind, nl = struct.unpack_from("<cB", data, pos)
+        name = data[pos + 2:pos + 2 + nl].decode()
+        rows, cols = struct.unpack_from("<II", data, pos + 2 + nl)
+        size = rows * cols * 8 if kind == b"d" else rows
+        out.append((kind, name, rows, cols, data[pos + 10 + nl:pos + 10 + nl + size]))
+        pos += 10 + nl + size
+    return out
+
+
+def pack(bl, version: int = 1) -> bytes:
+    body = X.MAGIC + struct.pack("<II", version, len(bl)) + b"".join(
+        struct.pack("<cB", k, len(n)) + n.encode() + struct.pack("<II", r, c) + p for k, n, r, c, p in bl)
+    return body + struct.pack("<I", zlib.crc32(body))
+
+
+def edit(data: bytes, name: str, fn) -> bytes:
+    """The file with block ``name``'s float table passed through fn (a valid CRC)."""
+    out = []
+    for k, n, r, c, p in blocks(data):
+        if n == name:
+            a = np.frombuffer(p, "<f8").reshape(r, c).copy()
+            a = fn(a)
+            r, c, p = a.shape[0], a.shape[1], a.astype("<f8").tobytes()
+        out.append((k, n, r, c, p))
+    return pack(out)
+
+
+def set_cell(i: int, j: int, v: float):
+    def f(a):
+        a[i, j] = v
+        return a
+    return f
+
+
+def instantiate(ctl, tmp: Path, blob: bytes | None, params: dict | None = None):
+    res = tmp / "res"
+    res.mkdir(exist_ok=True)
+    if blob is not None:
+        (res / "controller.dat").write_bytes(blob)
+    return ControllerInstance(ctl, res, params or {})
+
+
+def _settings_index(name: str) -> int:
+    return X.SETTINGS.index(name)
+
+
+BAD = {
+    "missing": (lambda d: None, "cannot open"),
+    "empty": (lambda d: b"", "truncated"),
+    "truncated": (lambda d: d[:-100], "checksum mismatch"),
+    "one bit flipped": (lambda d: d[:5000] + bytes([d[5000] ^ 1]) + d[5001:], "checksum mismatch"),
+    "not a data file": (lambda d: b"PK\x03\x04" + d[4:], "bad magic"),
+    "another version": (lambda d: pack(blocks(d), version=2), "format version 2"),
+    "NaN in the gains": (lambda d: edit(d, "gains", set_cell(3, 7, float("nan"))), "table 'gains': row 4, column 8 is not finite"),
+    "inf in a profile": (lambda d: edit(d, "profile.2", set_cell(10, 1, float("inf"))), "table 'profile.2': row 11"),
+    "wrong shape": (lambda d: edit(d, "trim", lambda a: a[:, :3]), "table 'trim' is"),
+    "airspeeds not increasing": (lambda d: edit(d, "gains", set_cell(2, 0, 0.5)), "table 'gains': row 3: the first column must increase"),
+    "heading-law hysteresis": (lambda d: edit(d, "settings", set_cell(0, _settings_index("release_speed"), 2.0)),
+                               "release_speed = 2 must be below engage_speed"),
+    "a vehicle the FMU refuses": (lambda d: edit(d, "vehicle", set_cell(0, VEHICLE_PARAMETERS.index("mass"), -1.0)),
+                                  "vehicle: parameter mass = -1 must be > 0"),
+    "cut not 0 or 1": (lambda d: edit(d, "profile.1", set_cell(5, 12, 0.5)), "cut = 0.5 must be 0 or 1"),
+    "vehicle table of another version": (lambda d: pack([(k, n, r + 1, c, p.replace(b"mass,", b"masse,"))
+                                                         if n == "vehicle.names" else (k, n, r, c, p)
+                                                         for k, n, r, c, p in blocks(d)]), "'vehicle.names' does not list mass"),
+    "unknown block": (lambda d: pack(blocks(d) + [(b"s", "extra", 2, 1, b"hi")]), "unknown block 'extra'"),
+    "a profile missing": (lambda d: pack([b for b in blocks(d) if b[1] not in ("profile.2", "profile.2.name")]),
+                          "unknown block 'profile.3'"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bad_data_file_is_refused_naming_the_file_and_the_problem(case: str, ctl, data: bytes, tmp_path: Path) -> None:
+    make, expected = BAD[case]
+    with pytest.raises(FMUError) as e:
+        instantiate(ctl, tmp_path, make(data))
+    msg = str(e.value)
+    assert "fmi2Instantiate" in msg and "controller.dat" in msg and expected in msg, msg
+
+
+def test_a_bad_profile_parameter_is_refused_and_can_be_fixed(ctl, data: bytes, tmp_path: Path) -> None:
+    res = tmp_path / "res"
+    res.mkdir()
+    (res / "controller.dat").write_bytes(data)
+    with pytest.raises(FMUError) as e:
+        ControllerInstance(ctl, res, {"profile": 9})
+    assert "parameter profile = 9 must be 0 (the cmd_* inputs) or 1 .. 4" in str(e.value)
+
+
+# --- semantics ------------------------------------------------------------------------------------------
+
+def drive(inst, rows: np.ndarray, dt: float, start: int = 0, stop: int | None = None,
+          commands: np.ndarray | None = None) -> np.ndarray:
+    """Feeds the observed plant outputs of ``rows`` (a runner result), one sample per step; the
+    controller's commands after each step."""
+    out = []
+    stop = rows.size if stop is None else stop
+    for k in range(start, stop):
+        inst.set(**{n: float(rows[n][k]) for n in CV.OBSERVED})
+        if commands is not None:
+            inst.set(**dict(zip(CV.COMMANDS, commands[k].tolist())))
+        inst.time = k * dt
+        inst.step(dt)
+        out.append(inst.get(CV.ACTUATORS))
+    return np.array(out)
+
+
+def test_the_law_samples_at_the_start_of_each_step_and_holds(ctl, data: bytes, tmp_path: Path, transition) -> None:
+    r = transition.result
+    inst = instantiate(ctl, tmp_path, data)
+    try:
+        w = hover_omega(default_parameters())
+        first = inst.get(CV.ACTUATORS)   # before any sample: the trim at the profile's first point
+        assert first.tolist() == pytest.approx([-w, w, 0.0, 0.0], abs=1e-6 * w)
+        inst.set(pos_n=3.0)   # no feedthrough: an input changes nothing until the next sample
+        assert inst.get(CV.ACTUATORS).tolist() == first.tolist()
+        u = drive(inst, r, 0.01, stop=300)
+    finally:
+        inst.close()
+    # the runner's commands at t_k are this controller's outputs after its step from t_k
+    np.testing.assert_allclose(u, np.stack([r[n][:300] for n in CV.ACTUATORS], axis=1), rtol=0, atol=1e-8)
+
+
+def test_command_inputs_fly_the_same_law_as_the_profile(ctl, data: bytes, tmp_path: Path, transition) -> None:
+    r, pl = transition.result, transition.plan
+    cmds = np.column_stack([pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate])
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a = instantiate(ctl, tmp_path / "a", data)
+    b = instantiate(ctl, tmp_path / "b", data, {"profile": 0})
+    try:
+        ua = drive(a, r, 0.01, stop=1500)
+        ub = drive(b, r, 0.01, stop=1500, commands=cmds)
+        assert b.slave.getInteger([ctl.vr["phase"]]) == [-1] and a.slave.getInteger([ctl.vr["phase"]]) == [2]   # cruise at 15 s
+    finally:
+        a.close()
+        b.close()
+    np.testing.assert_array_equal(ua, ub)
+
+
+def test_a_serialized_state_continues_bitwise_in_another_instance(ctl, data: bytes, tmp_path: Path, transition) -> None:
+    r = transition.result
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a = instantiate(ctl, tmp_path / "a", data)
+    b = instantiate(ctl, tmp_path / "b", data)
+    try:
+        drive(a, r, 0.01, stop=700)   # into the transition: integrator, heading law and warm start are busy
+        s = a.slave.getFMUstate()
+        blob = a.slave.serializeFMUstate(s)
+        rest_a = drive(a, r, 0.01, start=700, stop=900)
+        b.slave.setFMUstate(b.slave.deSerializeFMUstate(blob))
+        rest_b = drive(b, r, 0.01, start=700, stop=900)
+        bad = bytearray(blob)
+        bad[len(bad) // 2] ^= 4
+        with pytest.raises(Exception):
+            b.slave.deSerializeFMUstate(bytes(bad))
+        assert any("checksum mismatch" in m for _, _, m in b.log)
+    finally:
+        a.close()
+        b.close()
+    np.testing.assert_array_equal(rest_a, rest_b)
+
+
+# --- the controller command ----------------------------------------------------------------------------------
+
+def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tailsitter_fmu", "controller", *args], cwd=cwd, capture_output=True,
+                          text=True, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+
+
+def test_the_controller_command_redesigns_without_a_compiler(fmu_path: Path, ctl_fmus, unpacked, tmp_path: Path) -> None:
+    (tmp_path / "vehicle.toml").write_text("mass = 0.5\nJyy = 0.0042\n")
+    out = tmp_path / "MyController.fmu"
+    p = cli("--params", "vehicle.toml", "--out", str(out), "--fmu", str(fmu_path), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    a, b = zipfile.ZipFile(ctl_fmus[2]), zipfile.ZipFile(out)
+    assert sorted(a.namelist()) == sorted(b.namelist())
+    for n in a.namelist():   # only the data file differs: the same binaries, modelDescription and GUID
+        assert (a.read(n) == b.read(n)) == (n != "resources/controller.dat"), n
+    d = X.read_fmu(out)
+    assert d.vehicle["mass"] == 0.5 and d.vehicle["Jyy"] == 0.0042
+    # it flies the transition of that vehicle as the Python controller designed for it does
+    from test_closed_loop import fmpy_loop
+
+    got = fmpy_loop(fmu_path, out, 2, tmp_path / "loop", stop=35.0)
+    ref = scenarios.run(scenarios.load("transition"), fmu=unpacked, params={"mass": 0.5, "Jyy": 0.0042}).result
+    for c in ("pos_n", "pos_e", "pos_d"):
+        assert np.max(np.abs(got[c] - ref[c])) < 1e-9, c
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "mas=0.5"], "unknown parameter"),
+    (["--set", "mass=-1"], "mass"),
+    (["--scenario", "no-such-scenario"], "no-such-scenario"),
+    (["--base", "nothing.fmu"], "does not exist"),
+])
+def test_bad_controller_command_input_writes_nothing(args, message: str, fmu_path: Path, tmp_path: Path) -> None:
+    out = tmp_path / "X.fmu"
+    p = cli(*args, "--out", str(out), "--fmu", str(fmu_path), cwd=tmp_path)
+    assert p.returncode == 2 and message in p.stderr and p.stderr.startswith("error: "), p.stderr
+    assert not out.exists() and not list(tmp_path.glob(".X.fmu*"))
