@@ -1,9 +1,12 @@
 """The build hook of the wheel: the built FMUs go into the package as data.
 
 ``pip install .`` / ``pip wheel .`` run setuptools' build_py; this subclass then builds
-``tailsitter_fmu/data/TailSitter.fmu`` (FMI 2.0) and ``TailSitter-fmi3.fmu`` (FMI 3.0) from
-``fmu_src/`` with the same code as ``python build.py`` (loaded from this source tree under a private
-module name), so that an installed package flies without the source tree.  Editable installs
+``tailsitter_fmu/data/TailSitter.fmu`` (FMI 2.0) and ``TailSitter-fmi3.fmu`` (FMI 3.0), the controller
+``TailSitterController.fmu`` and ``-fmi3.fmu`` (its default design computed here, through this
+machine's build of the plant: numpy, scipy and fmpy are build requirements) and this machine's
+closed-loop master ``data/loop/<platform>/tsloop.so`` from ``fmu_src/`` with the same code as
+``python build.py`` (loaded from this source tree under a private module name), so that an installed
+package flies without the source tree.  Editable installs
 (``pip install -e .``) skip it: they find the checkout's ``dist/`` FMU (``tailsitter_fmu.fmu``).
 
 Platforms: ``$TAILSITTER_FMU_PLATFORMS`` (``build.py --platforms`` syntax), else every platform
@@ -76,7 +79,11 @@ class BuildPyWithFMU(build_py):
         b = builder()
         out = Path(self.build_lib) / "tailsitter_fmu" / "data" / "TailSitter.fmu"
         try:
-            b.build_all(out, platforms=wheel_platforms(), verbose=True)
+            platforms = wheel_platforms()
+            b.build_all(out, platforms=platforms, verbose=True)
+            b.build_controller(out.with_name("TailSitterController.fmu"), platforms, verbose=True,
+                               plant=out if "x86_64-linux" in platforms else None)
+            b.build_loop(b.loop_path(out.parent), verbose=True)
         except b.BuildError as e:
             raise SystemExit(f"building the FMUs for the wheel failed: {e}") from None
 

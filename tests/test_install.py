@@ -130,6 +130,8 @@ def test_wheel_installs_and_flies_outside_the_checkout(tmp_path: Path) -> None:
     with zipfile.ZipFile(whl) as z:
         names = z.namelist()
         assert "tailsitter_fmu/data/TailSitter.fmu" in names and "tailsitter_fmu/data/TailSitter-fmi3.fmu" in names
+        assert {"tailsitter_fmu/data/TailSitterController.fmu", "tailsitter_fmu/data/TailSitterController-fmi3.fmu",
+                "tailsitter_fmu/data/loop/x86_64-linux/tsloop.so"} <= set(names)
         assert not any(n.startswith(("tests/", "bench/", "fmu_src/", "fmubuild/")) or n == "build.py" for n in names)
         entry = z.read(next(n for n in names if n.endswith("entry_points.txt"))).decode()
         fmu_bytes = z.read("tailsitter_fmu/data/TailSitter.fmu")
@@ -166,6 +168,12 @@ def test_wheel_installs_and_flies_outside_the_checkout(tmp_path: Path) -> None:
         assert sim.returncode == 0, sim.stderr
         html = _run([str(venv / "bin" / "tailsitter-viewer"), "hover.csv", "--export-html", "hover.html"], work, env)
         assert html.returncode == 0, html.stderr
+        # the closed loop through the wheel's controller FMU and compiled master (issue 14)
+        fly = _run([str(venv / "bin" / "python"), "-c", "from tailsitter_fmu.flight import closed_loop, scenarios; "
+                    "from tailsitter_fmu.fmu import loop_library; assert loop_library() is not None; "
+                    "r = closed_loop.run(scenarios.load('hover'), master='c'); "
+                    "print(round(r.metrics['max_position_error'], 3))"], work, env)
+        assert fly.returncode == 0 and fly.stdout.strip() == "0.381", fly.stderr
     finally:
         os.umask(old)
     assert "peak position error" in sim.stdout
