@@ -179,8 +179,11 @@ TSL_EXPORT int tsl_run(TslRun *r) {
         CALL(&ctl, ctl.set_integer(ctl.c, r->ctl_int_vr, r->n_ctl_int, r->ctl_int_value), "fmi2SetInteger")
         CALL(&ctl, ctl.exit_init(ctl.c), "fmi2ExitInitializationMode")
     }
-    double y[64], u[4];
+    double y[64], u[7];            /* the plant's 4 commands and 3 wind components, set in one call */
+    unsigned in_vr[7];
     if (r->n_obs > 64) { say(r, "%zu observed outputs: at most 64", r->n_obs); goto done; }
+    for (int i = 0; i < 4; i++) in_vr[i] = r->plant_act_vr[i];
+    for (int i = 0; i < 3; i++) in_vr[4 + i] = r->plant_wind_vr[i];
     for (size_t k = 0; k <= r->n_steps; k++) {
         t = r->t0 + (double)k * r->h;
         if (with_ctl) {
@@ -192,10 +195,10 @@ TSL_EXPORT int tsl_run(TslRun *r) {
                 CALL(&ctl, ctl.get_real(ctl.c, r->ctl_rec_vr, r->n_ctl_rec, r->ctl_rec + k * r->ctl_rec_stride),
                      "fmi2GetReal")
         } else {
-            memcpy(u, r->fixed, sizeof u);
+            memcpy(u, r->fixed, 4 * sizeof(double));
         }
-        CALL(&plant, plant.set_real(plant.c, r->plant_act_vr, 4, u), "fmi2SetReal")
-        CALL(&plant, plant.set_real(plant.c, r->plant_wind_vr, 3, r->wind + 3 * k), "fmi2SetReal")
+        memcpy(u + 4, r->wind + 3 * k, 3 * sizeof(double));
+        CALL(&plant, plant.set_real(plant.c, in_vr, 7, u), "fmi2SetReal")
         if (r->n_rec)
             CALL(&plant, plant.get_real(plant.c, r->plant_rec_vr, r->n_rec, r->rec + k * r->rec_stride), "fmi2GetReal")
         r->rows_done = k + 1;

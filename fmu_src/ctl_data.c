@@ -37,17 +37,30 @@ static double get_f64(const unsigned char *p) {
     return d;
 }
 
-/* CRC-32 (IEEE 802.3, zlib's crc32: reflected polynomial 0xEDB88320), table-driven. */
+/* CRC-32 (IEEE 802.3, zlib's crc32: reflected polynomial 0xEDB88320), slicing by 4 bytes. */
 static uint32_t crc32(const unsigned char *p, size_t n) {
-    uint32_t table[256];
+    uint32_t t[4][256];
     for (uint32_t i = 0; i < 256; i++) {
         uint32_t c = i;
         for (int k = 0; k < 8; k++) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-        table[i] = c;
+        t[0][i] = c;
     }
+    for (int k = 1; k < 4; k++)
+        for (uint32_t i = 0; i < 256; i++) t[k][i] = (t[k - 1][i] >> 8) ^ t[0][t[k - 1][i] & 0xFFu];
     uint32_t crc = 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; i++) crc = table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
+    for (; n >= 4; n -= 4, p += 4) {
+        crc ^= get_u32(p);
+        crc = t[3][crc & 0xFFu] ^ t[2][(crc >> 8) & 0xFFu] ^ t[1][(crc >> 16) & 0xFFu] ^ t[0][crc >> 24];
+    }
+    for (; n > 0; n--, p++) crc = t[0][(crc ^ *p) & 0xFFu] ^ (crc >> 8);
     return crc ^ 0xFFFFFFFFu;
+}
+
+static int little_endian(void) {
+    const uint32_t one = 1;
+    unsigned char b[4];
+    memcpy(b, &one, 4);
+    return b[0] == 1;
 }
 
 typedef struct {
@@ -88,8 +101,10 @@ static const double *table(Block *blocks, int n, const char *name, uint32_t rows
         return NULL;
     }
     double *out = values + *at;
-    for (size_t i = 0; i < (size_t)b->rows * b->cols; i++) {
-        out[i] = get_f64(b->payload + 8 * i);
+    const size_t count = (size_t)b->rows * b->cols;
+    if (little_endian()) memcpy(out, b->payload, 8 * count);   /* the file's byte order */
+    else for (size_t i = 0; i < count; i++) out[i] = get_f64(b->payload + 8 * i);
+    for (size_t i = 0; i < count; i++) {
         if (!isfinite(out[i])) {
             snprintf(msg, len, "table '%s': row %zu, column %zu is not finite (%g)", name, i / b->cols + 1,
                      i % b->cols + 1, out[i]);

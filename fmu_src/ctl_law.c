@@ -200,20 +200,23 @@ static void heading_law(const CtlHeadingLaw *law, CtlState *s, const double vel_
 
 /* ---- force trim (ForceTrim.residual, ForceTrim.solve) ------------------------------------------ */
 
-/* b1 and b3 force balance (in units of m g) and 20 x the b2 moment at x = (theta, omega, delta), air
- * velocity (vx, vz) and required aerodynamic force (fx, fz) in the banked heading frame (z down). */
-static void ft_residual(const CtlDesign *d, const double x[3], double vx, double vz, double fx, double fz,
-                        double r[3]) {
-    const double th = x[0], w = x[1], dl = x[2];
-    const double V = hypot(vx, vz);
-    const double alpha = th - atan2(-vz, vx);
-    const double va[3] = {V * cos(alpha), 0.0, V * sin(alpha)};   /* level flight at pitch alpha, no wind */
+/* The flight condition of one force-trim solve: the air velocity (vx, vz) and the required
+ * aerodynamic force (fx, fz) in the banked heading frame (z down), with V and the flight-path angle. */
+typedef struct {
+    double vx, vz, fx, fz, V, gam;
+} FtCase;
+
+/* b1 and b3 force balance (in units of m g) and 20 x the b2 moment at x = (theta, omega, delta)
+ * (ForceTrim.residual), with cos and sin of theta and of alpha = theta - gamma given. */
+static void ft_residual(const CtlDesign *d, const FtCase *k, const double x[3], double c, double s, double ca,
+                        double sa, double r[3]) {
+    const double w = x[1], dl = x[2];
+    const double va[3] = {k->V * ca, 0.0, k->V * sa};   /* level flight at pitch alpha, no wind */
     const double om[3] = {0.0, 0.0, 0.0};
     const double u[4] = {-w, w, dl, dl};
     double F[3], M[3], T[2];
-    vehicle_wrench_ctl(&d->mc, u, va, om, F, M, T);               /* Eqs. 14, 79, 93-98: no gravity in F */
-    const double c = cos(th), s = sin(th);
-    const double rb1 = c * fx - s * fz, rb3 = s * fx + c * fz;    /* R_y(theta)^T f */
+    vehicle_wrench_ctl(&d->mc, u, va, om, F, M, T);      /* Eqs. 14, 79, 93-98: no gravity in F */
+    const double rb1 = c * k->fx - s * k->fz, rb3 = s * k->fx + c * k->fz;   /* R_y(theta)^T f */
     const double mg = d->m * d->g;
     r[0] = (F[0] - rb1) / mg;
     r[1] = (F[2] - rb3) / mg;
@@ -262,14 +265,20 @@ static int solve3(double J[3][3], double b[3], double dx[3]) {
 static double ft_solve(const CtlDesign *d, double x[3], double vx, double vz, double fx, double fz) {
     static const double steps[3] = {1e-6, 1e-3, 1e-6};
     static const double lim[3] = {0.2, 150.0, 0.2};
+    const FtCase k = {vx, vz, fx, fz, hypot(vx, vz), atan2(-vz, vx)};
     double r0 = INFINITY;
     for (int it = 0; it < 3; it++) {
         double R0[3], Rj[3][3];
-        ft_residual(d, x, vx, vz, fx, fz, R0);
+        /* x and x + steps[j] e_j: only the theta perturbation changes the angles */
+        const double th1 = x[0] + steps[0];
+        const double c = cos(x[0]), s = sin(x[0]), ca = cos(x[0] - k.gam), sa = sin(x[0] - k.gam);
+        const double c1 = cos(th1), s1 = sin(th1), ca1 = cos(th1 - k.gam), sa1 = sin(th1 - k.gam);
+        ft_residual(d, &k, x, c, s, ca, sa, R0);
         for (int j = 0; j < 3; j++) {
             double xj[3] = {x[0], x[1], x[2]};
             xj[j] += steps[j];
-            ft_residual(d, xj, vx, vz, fx, fz, Rj[j]);
+            if (j == 0) ft_residual(d, &k, xj, c1, s1, ca1, sa1, Rj[j]);
+            else ft_residual(d, &k, xj, c, s, ca, sa, Rj[j]);
         }
         r0 = max_abs(R0);
         if (r0 < 1e-9) break;
