@@ -10,8 +10,10 @@ and metrics; with the same design the trajectories equal the Python controller's
 
 from __future__ import annotations
 
+import atexit
 import shutil
 import tempfile
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,6 +82,18 @@ def design(sc: Scenario, fmu: Unpacked, prepared: tuple[Params, Params, TrimTabl
     return Design(sc, p_sim, p_des, pl, Controller(schedule, p_des, heading=sc.controller))
 
 
+_LOCAL = threading.local()
+
+
+def _resource_dir() -> Path:
+    """This thread's resource directory for the per-run data file (made once, removed at exit)."""
+    d = getattr(_LOCAL, "dir", None)
+    if d is None or not d.is_dir():
+        d = _LOCAL.dir = Path(tempfile.mkdtemp(prefix="tailsitter-controller-"))
+        atexit.register(shutil.rmtree, d, True)
+    return d
+
+
 def loop_library() -> Path | None:
     """The compiled master for this platform, if there is one (see ``fmu.loop_library``)."""
     from ..fmu import loop_library as find
@@ -119,9 +133,9 @@ def fly(d: Design, plant: Unpacked, controller: Unpacked, master: str = "auto") 
     out = np.zeros(n + 1, dtype=RESULT_DTYPE)
     flat = out.view((float, len(RESULT_COLUMNS)))
     nrec = 1 + len(RECORD_DEFAULT)
-    tmp = Path(tempfile.mkdtemp(prefix="tailsitter-controller-"))
+    tmp = _resource_dir()
     try:
-        (tmp / DATA_FILE).write_bytes(d.data(plant.guid))
+        (tmp / DATA_FILE).write_bytes(d.data(plant.guid))   # read once, at the controller's instantiation
         loop = Loop(plant=plant, plant_real=real, plant_int=ints, controller=controller, resources=tmp,
                     ctl_int={"profile": 1}, t0=0.0, h=sc.step, n_steps=n, observed=OBSERVED, wind=pl.wind,
                     record=RECORD_DEFAULT, ctl_record=CTL_RECORD, rows=flat, rec_col=1, ctl_col=nrec + 1)
@@ -137,7 +151,7 @@ def fly(d: Design, plant: Unpacked, controller: Unpacked, master: str = "auto") 
         except FMUError as e:
             raise FlightError(f"FMI call failed: {e}") from None
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        (tmp / DATA_FILE).unlink(missing_ok=True)
     flat[:, 0] = pl.t
     flat[:, nrec] = pl.phase
     flat[pl.cut, nrec + 1:] = np.nan   # no setpoint once the propellers are cut (as the runner)
