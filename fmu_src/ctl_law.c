@@ -270,18 +270,18 @@ static double ft_solve(const CtlDesign *d, double x[3], double vx, double vz, do
     for (int it = 0; it < 3; it++) {
         double R0[3], Rj[3][3];
         /* x and x + steps[j] e_j: only the theta perturbation changes the angles */
-        const double th1 = x[0] + steps[0];
         const double c = cos(x[0]), s = sin(x[0]), ca = cos(x[0] - k.gam), sa = sin(x[0] - k.gam);
-        const double c1 = cos(th1), s1 = sin(th1), ca1 = cos(th1 - k.gam), sa1 = sin(th1 - k.gam);
         ft_residual(d, &k, x, c, s, ca, sa, R0);
+        r0 = max_abs(R0);
+        if (r0 < 1e-9) break;   /* (the Python evaluates the Jacobian columns first and drops them here) */
+        const double th1 = x[0] + steps[0];
+        const double c1 = cos(th1), s1 = sin(th1), ca1 = cos(th1 - k.gam), sa1 = sin(th1 - k.gam);
         for (int j = 0; j < 3; j++) {
             double xj[3] = {x[0], x[1], x[2]};
             xj[j] += steps[j];
             if (j == 0) ft_residual(d, &k, xj, c1, s1, ca1, sa1, Rj[j]);
             else ft_residual(d, &k, xj, c, s, ca, sa, Rj[j]);
         }
-        r0 = max_abs(R0);
-        if (r0 < 1e-9) break;
         double J[3][3], b[3], dx[3];
         for (int i = 0; i < 3; i++) {
             for (int j = 0; j < 3; j++) J[i][j] = (Rj[j][i] - R0[i]) / steps[j];

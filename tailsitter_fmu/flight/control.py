@@ -86,14 +86,12 @@ class TrimTable:
             need = float(r.omega[0]) if len(r) else float("nan")
             raise ControlDesignError(f"this vehicle cannot hover within its actuator limits: phi-trim at pitch 90 deg "
                                      f"needs omega = {need:.1f} rad/s, omega_max = {params['omega_max']:g} rad/s")
-        idx = [0]
-        for j in range(1, len(r)):
-            if r.point_theta[j] == r.point_theta[idx[-1]]:
-                continue  # second branch at the same theta
-            if r.airspeed[j] <= r.airspeed[idx[-1]] or r.omega[j] > 2.0 * params["omega_max"]:
-                break
-            idx.append(j)
-        ia = np.array(idx)
+        # the first point of each theta (the second branch at the same theta is skipped), while V grows
+        # and omega stays below 2 omega_max
+        first = np.flatnonzero(np.concatenate([[True], r.point_theta[1:] != r.point_theta[:-1]]))
+        stop = (r.airspeed[first[1:]] <= r.airspeed[first[:-1]]) | (r.omega[first[1:]] > 2.0 * params["omega_max"])
+        n_ok = int(np.argmax(stop)) if stop.any() else stop.size
+        ia = first[:n_ok + 1]
         ok = r.within_limits[ia]
         return TrimTable(V=r.airspeed[ia], theta=r.point_theta[ia], omega=r.omega[ia], delta=r.delta[ia],
                          within_limits=ok, v_max=float(r.airspeed[ia][ok].max()))

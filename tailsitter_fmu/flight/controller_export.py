@@ -18,7 +18,6 @@ PROFILE_COLUMNS) each with ``profile.k.name``, and the texts ``plant_guid`` and 
 from __future__ import annotations
 
 import io
-import math
 import os
 import struct
 import zipfile
@@ -219,8 +218,3 @@ def write_fmu(base: str | Path, data: bytes, out: str | Path) -> Path:
         tmp.unlink(missing_ok=True)
     return out
 
-
-def heading_degrees(rows: np.ndarray) -> float:
-    """The largest heading change of a profile, in degrees (for summaries)."""
-    yaw = rows[:, PROFILE_COLUMNS.index("yaw")]
-    return math.degrees(float(yaw.max() - yaw.min())) if yaw.size else 0.0
