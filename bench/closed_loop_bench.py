@@ -180,7 +180,7 @@ def perturbed_design(plant, ctl, n: int) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--mc-runs", type=int, default=60)
+    ap.add_argument("--mc-runs", type=int, default=100, help="runs of the FMU Monte Carlo per worker count (0: skip)")
     ap.add_argument("--big", type=int, default=1000, help="runs of the big Monte Carlo on 2 workers (0: skip)")
     ap.add_argument("--fmu", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "closed_loop.json")
@@ -201,7 +201,7 @@ def main() -> int:
         plant.close()
         ctl.close()
     mc = []
-    for workers in (1, 2):   # interleaved: Python then FMU on the same number of workers
+    for workers in ((1, 2) if args.mc_runs else ()):   # Python then FMU on the same number of workers
         for use_fmu in (False, True):
             runs = args.mc_runs if use_fmu else max(4, args.mc_runs // 10)
             r = monte_carlo(fmu, ctl_path, runs, workers, use_fmu, "fmu" if use_fmu else "python")
@@ -209,7 +209,7 @@ def main() -> int:
                   f"{r['runs_per_s']:.2f} runs/s ({r['runs_per_s_per_worker']:.2f} per worker)")
             mc.append(r)
     out["monte_carlo"] = mc
-    for w in (1, 2):
+    for w in ((1, 2) if mc else ()):
         py = next(r for r in mc if r["workers"] == w and not r["controller_fmu"])
         fm = next(r for r in mc if r["workers"] == w and r["controller_fmu"])
         out[f"throughput_ratio_{w}_workers (target >= 10)"] = fm["runs_per_s"] / py["runs_per_s"]

@@ -66,6 +66,16 @@ def test_model_descriptions_are_valid_and_follow_the_table(ctl_fmus, version: in
     assert "resources/controller.dat" in names and "sources/ctl_law.c" in names and "sources/vehicle_eqs.h" in names
 
 
+def test_both_controller_fmus_carry_every_platform(ctl_fmus) -> None:
+    bins = {v: {n for n in zipfile.ZipFile(f).namelist() if n.startswith("binaries/") and not n.endswith("/")}
+            for v, f in ctl_fmus.items()}
+    assert bins[2] == {"binaries/linux64/TailSitterController.so", "binaries/win64/TailSitterController.dll",
+                       "binaries/darwin64/TailSitterController.dylib"}
+    assert bins[3] == {f"binaries/{t}/TailSitterController.{e}" for t, e in (
+        ("x86_64-linux", "so"), ("aarch64-linux", "so"), ("x86_64-windows", "dll"), ("x86_64-darwin", "dylib"),
+        ("aarch64-darwin", "dylib"))}
+
+
 def test_the_connections_are_one_to_one_by_name() -> None:
     from tailsitter_fmu import variables as V
 
