@@ -11,6 +11,7 @@ and metrics; with the same design the trajectories equal the Python controller's
 from __future__ import annotations
 
 import atexit
+import os
 import shutil
 import tempfile
 import threading
@@ -89,7 +90,9 @@ def _resource_dir() -> Path:
     """This thread's resource directory for the per-run data file (made once, removed at exit)."""
     d = getattr(_LOCAL, "dir", None)
     if d is None or not d.is_dir():
-        d = _LOCAL.dir = Path(tempfile.mkdtemp(prefix="tailsitter-controller-"))
+        shm = Path("/dev/shm")   # memory, where there is such a file system (Linux): no disk per run
+        base = str(shm) if shm.is_dir() and os.access(shm, os.W_OK) else None
+        d = _LOCAL.dir = Path(tempfile.mkdtemp(prefix="tailsitter-controller-", dir=base))
         atexit.register(shutil.rmtree, d, True)
     return d
 
