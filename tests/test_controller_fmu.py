@@ -302,3 +302,46 @@ def test_bad_controller_command_input_writes_nothing(args, message: str, fmu_pat
     p = cli(*args, "--out", str(out), "--fmu", str(fmu_path), cwd=tmp_path)
     assert p.returncode == 2 and message in p.stderr and p.stderr.startswith("error: "), p.stderr
     assert not out.exists() and not list(tmp_path.glob(".X.fmu*"))
+
+
+def test_fmi3_controller_state_and_resources(ctl_fmus, tmp_path: Path, transition) -> None:
+    """The FMI 3.0 controller (resourcePath: a native path): it flies the same commands as the FMI 2.0
+    one, a serialized state continues bitwise, and without its data file it is refused."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(ctl_fmus[3]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    r = transition.result
+
+    def slave(d: str) -> FMU3Slave:
+        s = FMU3Slave(guid=md.instantiationToken, unzipDirectory=d, modelIdentifier="TailSitterController",
+                      instanceName="c")
+        s.instantiate()
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        return s
+
+    def run(s: FMU3Slave, k0: int, k1: int) -> np.ndarray:
+        out = []
+        for k in range(k0, k1):
+            s.setFloat64([vr[n] for n in CV.OBSERVED], [float(r[n][k]) for n in CV.OBSERVED])
+            s.doStep(k * 0.01, 0.01)
+            out.append(s.getFloat64([vr[n] for n in CV.ACTUATORS]))
+        return np.array(out)
+
+    d = extract(str(ctl_fmus[3]), unzipdir=str(tmp_path / "a"))
+    a, b = slave(d), slave(d)
+    try:
+        u = run(a, 0, 600)
+        np.testing.assert_allclose(u, np.stack([r[n][:600] for n in CV.ACTUATORS], axis=1), rtol=0, atol=1e-8)
+        blob = a.serializeFMUState(a.getFMUState())
+        b.setFMUState(b.deserializeFMUState(blob))
+        np.testing.assert_array_equal(run(a, 600, 700), run(b, 600, 700))
+    finally:
+        for s in (a, b):
+            s.terminate()
+            s.freeInstance()
+    (Path(d) / "resources" / "controller.dat").unlink()
+    with pytest.raises(Exception):
+        slave(d)
