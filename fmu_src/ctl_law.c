@@ -215,7 +215,7 @@ static void ft_residual(const CtlDesign *d, const FtCase *k, const double x[3], 
     const double om[3] = {0.0, 0.0, 0.0};
     const double u[4] = {-w, w, dl, dl};
     double F[3], M[3], T[2];
-    vehicle_wrench_ctl(&d->mc, u, va, om, F, M, T);      /* Eqs. 14, 79, 93-98: no gravity in F */
+    vehicle_wrench_ctl(&d->mc, u, va, om, NULL, F, M, T);   /* Eqs. 14, 79, 93-98: no gravity in F (the paper's model) */
     const double rb1 = c * k->fx - s * k->fz, rb3 = s * k->fx + c * k->fz;   /* R_y(theta)^T f */
     const double mg = d->m * d->g;
     r[0] = (F[0] - rb1) / mg;

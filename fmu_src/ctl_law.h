@@ -24,7 +24,7 @@ typedef struct {
 } CtlHeadingLaw;
 
 typedef struct {
-    ModelConst mc;                 /* the vehicle the law was designed on (its wrench: the force trim) */
+    VehicleConst mc;               /* the vehicle the law was designed on (its wrench: the force trim) */
     double m, g;                   /* mass and gravity of that vehicle */
     double omega_max, delta_max, omega_min;
     double wind_tau, position_clip, integral_clip;

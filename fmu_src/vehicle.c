@@ -150,7 +150,7 @@ static void invert3(const M3 *Am, M3 *Aim) {
     Ainv[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) / det;
 }
 
-void vehicle_setup(ModelConst *mc, const VehicleParams *vp) {
+void vehicle_setup(VehicleConst *mc, const VehicleParams *vp) {
     memset(mc, 0, sizeof *mc);
     mc->m = VP(vp, mass);
     mc->rho = VP(vp, rho);
@@ -161,6 +161,7 @@ void vehicle_setup(ModelConst *mc, const VehicleParams *vp) {
     mc->J = J;
     invert3(&mc->J, &mc->Jinv);
     mc->Jp_diff = VP(vp, Jpx) - VP(vp, Jpn);
+    mc->Jpx = VP(vp, Jpx);
     mc->kf = VP(vp, kf);
     mc->km = VP(vp, km);
     mc->Bd[0] = VP(vp, span);

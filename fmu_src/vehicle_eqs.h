@@ -5,7 +5,7 @@
  * Included by model_eqs.h (the TailSitter's equations of motion, for double and double complex) and
  * by ctl_law.c (the controller's force trim, for double): one copy of the physics.  Before
  * including, define MT, MT_FN(name), MT_RE(x), MT_SQRT, MT_ABS (|x| by the sign of the real part).
- * Needs vehicle.h (ModelConst, M3).  Equation numbers: Lustosa, Defay, Moschetta, JGCD 2019. */
+ * Needs vehicle.h (VehicleConst, M3).  Equation numbers: Lustosa, Defay, Moschetta, JGCD 2019. */
 
 static void MT_FN(cross_rv)(const double a[3], const MT b[3], MT out[3]) {
     MT o0 = a[1] * b[2] - a[2] * b[1];
@@ -20,11 +20,14 @@ static void MT_FN(mv)(const M3 *A, const MT x[3], MT out[3]) {
 
 static MT MT_FN(dot)(const MT a[3], const MT b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
-/* u = (omega1, omega2, delta1, delta2), already saturated; va = air-relative velocity v_b - D wind
- * (body axes); om = body rates.  F = aerodynamic + propulsive force (Eq. 97, no gravity), M = total
- * moment about the centre of mass (Eq. 98 with Eq. 88), thrust = kf omega_i^2 (Eq. 93). */
-static void MT_FN(vehicle_wrench)(const ModelConst *mc, const MT u[4], const MT va[3], const MT om[3], MT F[3], MT M[3],
-                                  MT thrust[2]) {
+/* u = (omega1, omega2, delta1, delta2), already saturated (the paper: the inputs; with the plant's
+ * actuator dynamics: its lag states); va = air-relative velocity v_b - D wind (body axes); om = body
+ * rates; dw = d(omega_i)/dt of the propeller speeds when they are states (the plant's actuator
+ * dynamics), NULL when they are inputs (the paper, Eq. 88; the controller's force trim).
+ * F = aerodynamic + propulsive force (Eq. 97, no gravity), M = total moment about the centre of mass
+ * (Eq. 98 with Eq. 88), thrust = kf omega_i^2 (Eq. 93). */
+static void MT_FN(vehicle_wrench)(const VehicleConst *mc, const MT u[4], const MT va[3], const MT om[3], const MT *dw,
+                                  MT F[3], MT M[3], MT thrust[2]) {
     /* Eq. 18: a uniform wind has no vorticity, so the freestream angular velocity is the body rate. */
     const MT Bw[3] = {mc->Bd[0] * om[0], mc->Bd[1] * om[1], mc->Bd[2] * om[2]};
     /* Eq. 17: phi norm with the rotational part taken as |B w| (a speed) so that phi is dimensionless. */
@@ -88,6 +91,8 @@ static void MT_FN(vehicle_wrench)(const ModelConst *mc, const MT u[4], const MT 
         M[0] += Mi[0] + aF[0] + pT[0] + N;
         M[1] += Mi[1] + aF[1] + pT[1] + gy * om[2];
         M[2] += Mi[2] + aF[2] + pT[2] - gy * om[1];
+        /* A propeller speeding up takes its angular momentum Jpx (P + w_i) b1 (Eq. 85) from the body:
+         * -Jpx dw_i/dt b1 (zero in the paper, whose w_i is an input, Eq. 88; docs/model.md). */
+        if (dw) M[0] -= mc->Jpx * dw[i];
     }
-
 }

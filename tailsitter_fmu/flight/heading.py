@@ -17,7 +17,10 @@ scalar arithmetic that ports line by line to C:
    below ``release_speed`` (< engage_speed); released, the target heading is held, so light or
    calm air never makes it hunt.
 4. **Dead band on the direction**: engaged, the target heading jumps to ``psi_air`` only when
-   ``psi_air`` is more than ``dead_band_deg`` away from it; otherwise the target is held.
+   ``psi_air`` is more than ``dead_band_deg`` away from it; otherwise the target is held.  With the
+   plan's ``vane_offset`` (rad, 0 by default: then this is skipped) ``psi_air`` is first replaced by the
+   nearer (to the target) of ``psi_air + vane_offset`` and ``psi_air - vane_offset``: pi/2 puts a wing
+   tip into the wind, the mission near the ground (docs/control.md).
 5. **Blend**: ``s = 1`` up to ``blend_start`` of planned ground speed, ``0`` from ``blend_end``
    (1-cosine in between); the commanded offset from the planned heading is
    ``o_t = s wrap(target - yaw_ref)``.  At cruise (``s = 0``) the heading is the plan's.
@@ -124,9 +127,11 @@ class Weathervane:
         self.rate = 0.0
 
     def __call__(self, vel_ref: Sequence[float], yaw_ref: float, yaw_rate_ref: float, wind: Sequence[float],
-                 dt: float) -> tuple[float, float]:
+                 dt: float, vane_offset: float = 0.0) -> tuple[float, float]:
         """(heading, heading rate) to fly now, from the planned velocity (NED), heading and rate, and
-        the controller's wind estimate (NED); advances the state by ``dt``."""
+        the controller's wind estimate (NED); advances the state by ``dt``.  ``vane_offset`` (rad, from
+        the plan; 0 = belly into the wind) is added to the air direction: pi/2 puts the left wing tip
+        into the wind (the mission near the ground)."""
         law = self.law
         if not law.weathervane:
             return yaw_ref, yaw_rate_ref
@@ -142,6 +147,9 @@ class Weathervane:
         self.engaged = air >= (law.release_speed if self.engaged else law.engage_speed)
         if self.engaged:
             psi_air = math.atan2(ae, an)
+            if vane_offset:   # the nearer of the two: left or right wing tip into the wind
+                a1, a2 = psi_air + vane_offset, psi_air - vane_offset
+                psi_air = a1 if abs(wrap(a1 - self.target)) <= abs(wrap(a2 - self.target)) else a2
             if abs(wrap(psi_air - self.target)) > math.radians(law.dead_band_deg):
                 self.target = psi_air
         s = blend(math.hypot(float(vel_ref[0]), float(vel_ref[1])), law)
@@ -155,9 +163,12 @@ class Weathervane:
         return yaw_ref + self.offset, yaw_rate_ref + self.rate
 
     def run(self, vel_ref: Sequence[Sequence[float]], yaw_ref: Sequence[float], yaw_rate_ref: Sequence[float],
-            wind: Sequence[Sequence[float]], dt: float) -> list[float]:
-        """The headings of ``__call__`` over a whole sequence (one call per sample), from the current
-        state: the same arithmetic in one loop (bitwise the same results, a few times faster)."""
+            wind: Sequence[Sequence[float]], dt: float, vane_offset: Sequence[float] | None = None,
+            cut: Sequence[bool] | None = None) -> list[float]:
+        """The headings of ``__call__`` over a whole sequence (one call per sample, with the sample's
+        ``vane_offset``), from the current state: the same arithmetic in one loop (bitwise the same
+        results, a few times faster).  Where ``cut`` is true (motors off: the controller is not called)
+        the planned heading is returned and the state does not move."""
         law = self.law
         if not law.weathervane:
             return [float(y) for y in yaw_ref]
@@ -168,7 +179,13 @@ class Weathervane:
         offset, rate = self.offset, self.rate
         pi, tau2, hypot, atan2, cos = math.pi, 2.0 * math.pi, math.hypot, math.atan2, math.cos
         out = []
-        for v, y, w in zip(vel_ref, yaw_ref, wind):
+        n = len(yaw_ref)
+        offs = [0.0] * n if vane_offset is None else vane_offset
+        cuts = [False] * n if cut is None else cut
+        for v, y, w, vo, off in zip(vel_ref, yaw_ref, wind, offs, cuts):
+            if off:
+                out.append(float(y))
+                continue
             wn, we = float(w[0]), float(w[1])
             if not started:
                 wn_f, we_f, target, started = wn, we, float(y), True
@@ -181,6 +198,9 @@ class Weathervane:
             engaged = hypot(an, ae) >= (rel if engaged else eng)
             if engaged:
                 psi_air = atan2(ae, an)
+                if vo:   # the nearer of the two (step 4): left or right wing tip into the wind
+                    a1, a2 = psi_air + vo, psi_air - vo
+                    psi_air = a1 if abs((a1 - target + pi) % tau2 - pi) <= abs((a2 - target + pi) % tau2 - pi) else a2
                 if abs((psi_air - target + pi) % tau2 - pi) > band:
                     target = psi_air
             x = (hypot(vn, ve) - b0) / (b1 - b0)
