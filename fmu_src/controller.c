@@ -39,6 +39,7 @@ static void reference(const FmuInstance *c, double t, CtlRef *ref, int *cut, int
         }
         ref->yaw = c->real[VR_cmd_yaw];
         ref->yaw_rate = c->real[VR_cmd_yaw_rate];
+        ref->vane_offset = c->real[VR_cmd_vane_offset];
         *cut = 0;
         *phase = -1;
         return;
@@ -69,6 +70,7 @@ static void reference(const FmuInstance *c, double t, CtlRef *ref, int *cut, int
     }
     ref->yaw = s == 0.0 ? a[PR_YAW] : a[PR_YAW] + s * (b[PR_YAW] - a[PR_YAW]);
     ref->yaw_rate = s == 0.0 ? a[PR_YAW_RATE] : a[PR_YAW_RATE] + s * (b[PR_YAW_RATE] - a[PR_YAW_RATE]);
+    ref->vane_offset = a[PR_VANE];   /* a setting, not a trajectory: held from the row at or before t, as cut */
     *cut = a[PR_CUT] != 0.0;
     *phase = (int)a[PR_PHASE];
 }

@@ -71,7 +71,7 @@ typedef struct {
     int used;
 } Block;
 
-#define MAX_BLOCKS (8 + 2 * CTL_MAX_PROFILES)
+#define MAX_BLOCKS (8 + 3 * CTL_MAX_PROFILES)   /* profile.k, profile.k.name, profile.k.plant */
 
 /* "<where>: <name> = <value> <rule>" into msg; returns 1. */
 static int fail(char *msg, size_t len, const char *where, const char *name, double value, const char *rule) {
@@ -310,6 +310,12 @@ int ctl_data_parse(const unsigned char *buf, size_t size, CtlData *out, CtlAlloc
                          r + 1, cut, ph);
                 goto bad;
             }
+        }
+        snprintf(name, sizeof name, "profile.%d.plant", k + 1);   /* for the system files (Python): not read here */
+        const Block *plb = find(blocks, n, name);
+        if (plb && plb->kind != 's') {
+            snprintf(msg, len, "'%s' must be a text", name);
+            goto bad;
         }
         snprintf(name, sizeof name, "profile.%d.name", k + 1);
         const Block *nb = find(blocks, n, name);

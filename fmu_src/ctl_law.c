@@ -166,7 +166,8 @@ static double blend(double ground_speed, const CtlHeadingLaw *law) {
 }
 
 static void heading_law(const CtlHeadingLaw *law, CtlState *s, const double vel_ref[3], double yaw_ref,
-                        double yaw_rate_ref, const double wind[3], double dt, double *yaw, double *yaw_rate) {
+                        double yaw_rate_ref, double vane_offset, const double wind[3], double dt, double *yaw,
+                        double *yaw_rate) {
     if (!law->weathervane) {
         *yaw = yaw_ref;
         *yaw_rate = yaw_rate_ref;
@@ -184,7 +185,11 @@ static void heading_law(const CtlHeadingLaw *law, CtlState *s, const double vel_
     const double air = hypot(an, ae);
     s->engaged = air >= (s->engaged ? law->release_speed : law->engage_speed);
     if (s->engaged) {
-        const double psi_air = atan2(ae, an);
+        double psi_air = atan2(ae, an);
+        if (vane_offset != 0.0) {   /* the nearer of the two (ties: a1): left or right wing tip into the wind */
+            const double a1 = psi_air + vane_offset, a2 = psi_air - vane_offset;
+            psi_air = fabs(wrap(a1 - s->target)) <= fabs(wrap(a2 - s->target)) ? a1 : a2;
+        }
         if (fabs(wrap(psi_air - s->target)) > law->dead_band) s->target = psi_air;
     }
     const double bl = blend(hypot(vel_ref[0], vel_ref[1]), law);
@@ -391,7 +396,7 @@ int ctl_law(const CtlDesign *d, CtlState *state, const CtlObs *y, const CtlRef *
 
     /* Heading: the plan's or, in hover and slow flight, the weathervane law's. */
     double yaw, yaw_rate;
-    heading_law(&d->heading, &s, ref->vel, ref->yaw, ref->yaw_rate, s.wind, dt, &yaw, &yaw_rate);
+    heading_law(&d->heading, &s, ref->vel, ref->yaw, ref->yaw_rate, ref->vane_offset, s.wind, dt, &yaw, &yaw_rate);
     const double turned = s.offset - s.offset_seen;
     if (turned != 0.0) {   /* the position integral keeps its NED meaning while the heading law turns */
         const double c = cos(turned), sn = sin(turned), i0 = s.integral[0], i1 = s.integral[1];

@@ -54,6 +54,7 @@ typedef struct {
 typedef struct {
     double pos[3], vel[3], acc[3];  /* NED */
     double yaw, yaw_rate;
+    double vane_offset;             /* rad: the heading law's target is the air direction +- this (0: belly on) */
 } CtlRef;
 
 typedef struct {

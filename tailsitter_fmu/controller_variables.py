@@ -98,6 +98,11 @@ _add("phase", "output", "Flight phase code of the profile (flight/phases.py: 0 h
 _add("active", "output", "1 while the law flies, 0 while the profile has the propellers cut (outputs 0)",
      vtype="Integer", group="setpoint")
 
+# Added later (issue 15b's vane offset of the heading law): appended, so that no value reference moved ----
+_add("cmd_vane_offset", "input", "Heading law's vane offset: its target is the air direction + or - this, whichever "
+     "is nearer (0: belly into the wind, pi/2: a wing tip; used when profile = 0)", "rad", 0.0, "deg",
+     group="command")
+
 
 def _build() -> tuple[Variable, ...]:
     out: list[Variable] = []

@@ -69,17 +69,31 @@ def test_every_builtin_scenario_flies_the_same_in_c_as_in_python(name: str, pyth
                                                                  artifacts_dir: Path) -> None:
     a = python_runs[name]
     b = closed_loop.run(scenarios.load(name), fmu=unpacked, controller=controller, master="c")
+    pos_tol, rel_tol, metric_tol = 1e-9, 1e-8, 1e-7
+    if name == "mission":
+        # The touchdown bounces (the contact switches on and off five times in 0.4 s): each switch
+        # amplifies the round-off (1e-14 m before it, 1e-11 m one step after, 5e-8 m at the end).
+        # Up to the touchdown the trajectories agree to round-off; the whole flight to 1e-6 m.
+        g = a.result["ground_force"] > 0.0
+        t = a.result["time"]
+        down = int(np.argmax(g & (t > 5.0)))
+        assert down > 0, "the mission touches down"
+        d = differences(a.result[:down], b.result[:down])
+        assert max(d[c] for c in ("pos_n", "pos_e", "pos_d")) < 1e-9, d
+        pos_tol, rel_tol, metric_tol = 1e-6, 1e-4, 1e-5   # rates: 3e-5 rad/s after the bounces
     d = differences(a.result, b.result)
+    if name == "mission":   # the contact force's channels (stiff: 2e-4 relative after the bounces) aside
+        d = {c: v for c, v in d.items() if not c.startswith(("accel_", "angacc_", "F_", "M_", "ground_force"))}
     scale = {c: max(1.0, float(np.nanmax(np.abs(a.result[c])))) for c in a.result.dtype.names}
     worst = max(d[c] / scale[c] for c in d)
     with open(artifacts_dir / "closed_loop_differences.txt", "a") as f:
         f.write(f"{name}: positions {max(d[c] for c in ('pos_n', 'pos_e', 'pos_d')):.2e} m, commands "
                 f"{max(d[c] for c in ACTUATORS):.2e}, worst relative {worst:.2e} "
                 f"({max(d, key=lambda c: d[c] / scale[c])})\n")
-    assert max(d[c] for c in ("pos_n", "pos_e", "pos_d")) < 1e-9, d
-    assert worst < 1e-8, sorted(d.items(), key=lambda kv: -kv[1] / scale[kv[0]])[:5]
+    assert max(d[c] for c in ("pos_n", "pos_e", "pos_d")) < pos_tol, d
+    assert worst < rel_tol, sorted(d.items(), key=lambda kv: -kv[1] / scale[kv[0]])[:5]
     for k, v in a.metrics.items():
-        assert b.metrics[k] == pytest.approx(v, rel=1e-7, abs=1e-9), k
+        assert b.metrics[k] == pytest.approx(v, rel=metric_tol, abs=1e-9), k
     if name == "deadstick":   # after the cut the controller outputs nothing and has no setpoint
         cut = a.plan.cut
         assert np.all(b.result["omega1"][cut] == 0.0) and np.all(np.isnan(b.result["ref_pitch"][cut]))
@@ -195,7 +209,7 @@ def libcosim_run(execution, n: int) -> dict[str, np.ndarray]:
 
     idx = {s.name.decode(): s.index for s in execution.slave_infos()}
     vr = {v.name.decode(): v.reference for v in execution.slave_variables(idx["plant"])}
-    obs = CosimObserver.create_time_series()
+    obs = CosimObserver.create_time_series(buffer_size=n + 10)   # the default keeps the first 10,000 samples
     execution.add_observer(obs)
     names = ("pos_n", "pos_e", "pos_d", "airspeed", "pitch", "vel_n", "vel_e", "vel_d")
     for nm in names:
@@ -263,3 +277,29 @@ def test_the_system_files_say_what_they_fly(fmu_path: Path, controller_path: Pat
     assert float(exp.get("stopTime")) == 35.0
     osp = (dist / "OspSystemStructure.xml").read_text()
     assert 'source="TailSitter.fmu"' in osp and 'source="TailSitterController.fmu"' in osp
+
+
+def test_libcosim_flies_the_mission_from_a_system_file_of_profile_5(fmu_path: Path, controller_path: Path,
+                                                                    python_runs, tmp_path: Path) -> None:
+    """The mission (profile 5) needs the plant's actuator lags and ground contact: the data file's
+    profile carries them, the system file sets them, and libcosim flies it from the pad and back onto
+    it (still air; the runner flies it in light turbulence, hence the tens of cm between the two)."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    from tailsitter_fmu.systems import write_ssp
+
+    log_output_level(CosimLogLevel.ERROR)
+    f = flight(controller_path, 5)
+    assert f.plant["actuator_dynamics"] == 1 and f.plant["ground_contact"] == 1
+    ex = CosimExecution.from_ssp_file(str(write_ssp(tmp_path / "mission.ssp", fmu_path, controller_path, profile=5)))
+    n = int(round((f.stop - f.start) / f.step))
+    r = libcosim_run(ex, n)
+    ref = python_runs["mission"].result
+    k = np.rint(r["time"] / f.step).astype(int)   # the runner's samples at libcosim's times
+    assert np.allclose(ref["time"][k], r["time"]) and r["time"][-1] > ref["time"][-1] - 0.02
+    assert -r["pos_d"].min() > 20.0 and np.hypot(r["vel_n"], r["vel_e"]).max() > 10.0   # climbed out, cruised
+    dist = np.sqrt(sum((r[c] - ref[c][k]) ** 2 for c in ("pos_n", "pos_e", "pos_d")))
+    assert dist.max() < 0.5
+    assert np.hypot(r["pos_n"][-1], r["pos_e"][-1]) < 0.05 and r["pos_d"][-1] == pytest.approx(ref["pos_d"][0], abs=1e-3)
+    assert np.abs(r["vel_d"][-100:]).max() < 1e-3   # standing on the pad

@@ -5,6 +5,7 @@ continue bitwise, and the `controller` command that re-designs it for another ve
 
 from __future__ import annotations
 
+import math
 import struct
 import subprocess
 import sys
@@ -87,7 +88,7 @@ def test_the_default_data_file_is_the_python_design(data: bytes) -> None:
     d = X.read(data)
     p = default_parameters()
     assert d.vehicle == {k: float(p[k]) for k in VEHICLE_PARAMETERS}
-    assert [prof.name for prof in d.profiles] == ["transition", "hover-gust", "climbing-turn", "deadstick"]
+    assert [prof.name for prof in d.profiles] == ["transition", "hover-gust", "climbing-turn", "deadstick", "mission"]
     assert d.settings["weathervane"] == 1.0 and d.settings["position_clip"] == 3.0 and d.settings["wind_tau"] == 0.0
     assert np.all(np.diff(d.V) > 0) and d.V[0] == 0.0 and d.V[-1] >= 14.0
     assert d.trim[0, 2] == pytest.approx(hover_omega(p), rel=1e-9)   # hover trim: omega of phi-trim at 90 deg
@@ -109,7 +110,7 @@ def blocks(data: bytes) -> list[tuple[bytes, str, int, int, bytes]]:
     return out
 
 
-def pack(bl, version: int = 1) -> bytes:
+def pack(bl, version: int = X.VERSION) -> bytes:
     body = X.MAGIC + struct.pack("<II", version, len(bl)) + b"".join(
         struct.pack("<cB", k, len(n)) + n.encode() + struct.pack("<II", r, c) + p for k, n, r, c, p in bl)
     return body + struct.pack("<I", zlib.crc32(body))
@@ -134,12 +135,12 @@ def set_cell(i: int, j: int, v: float):
     return f
 
 
-def instantiate(ctl, tmp: Path, blob: bytes | None, params: dict | None = None):
+def instantiate(ctl, tmp: Path, blob: bytes | None, params: dict | None = None, start_time: float = 0.0):
     res = tmp / "res"
     res.mkdir(exist_ok=True)
     if blob is not None:
         (res / "controller.dat").write_bytes(blob)
-    return ControllerInstance(ctl, res, params or {})
+    return ControllerInstance(ctl, res, params or {}, start_time=start_time)
 
 
 def _settings_index(name: str) -> int:
@@ -152,7 +153,7 @@ BAD = {
     "truncated": (lambda d: d[:-100], "checksum mismatch"),
     "one bit flipped": (lambda d: d[:5000] + bytes([d[5000] ^ 1]) + d[5001:], "checksum mismatch"),
     "not a data file": (lambda d: b"PK\x03\x04" + d[4:], "bad magic"),
-    "another version": (lambda d: pack(blocks(d), version=2), "format version 2"),
+    "another version": (lambda d: pack(blocks(d), version=1), "format version 1"),
     "NaN in the gains": (lambda d: edit(d, "gains", set_cell(3, 7, float("nan"))), "table 'gains': row 4, column 8 is not finite"),
     "inf in a profile": (lambda d: edit(d, "profile.2", set_cell(10, 1, float("inf"))), "table 'profile.2': row 11"),
     "wrong shape": (lambda d: edit(d, "trim", lambda a: a[:, :3]), "table 'trim' is"),
@@ -161,12 +162,15 @@ BAD = {
                                "release_speed = 2 must be below engage_speed"),
     "a vehicle the FMU refuses": (lambda d: edit(d, "vehicle", set_cell(0, VEHICLE_PARAMETERS.index("mass"), -1.0)),
                                   "vehicle: parameter mass = -1 must be > 0"),
-    "cut not 0 or 1": (lambda d: edit(d, "profile.1", set_cell(5, 12, 0.5)), "cut = 0.5 must be 0 or 1"),
+    "cut not 0 or 1": (lambda d: edit(d, "profile.1", set_cell(5, X.PROFILE_COLUMNS.index("cut"), 0.5)), "cut = 0.5 must be 0 or 1"),
     "vehicle table of another version": (lambda d: pack([(k, n, r + 1, c, p.replace(b"mass,", b"masse,"))
                                                          if n == "vehicle.names" else (k, n, r, c, p)
                                                          for k, n, r, c, p in blocks(d)]), "'vehicle.names' does not list mass"),
+    "plant settings not a text": (lambda d: pack([(b"d", n, 1, 1, struct.pack("<d", 1.0)) if n == "profile.5.plant"
+                                                  else (k, n, r, c, p) for k, n, r, c, p in blocks(d)]),
+                                  "'profile.5.plant' must be a text"),
     "unknown block": (lambda d: pack(blocks(d) + [(b"s", "extra", 2, 1, b"hi")]), "unknown block 'extra'"),
-    "a profile missing": (lambda d: pack([b for b in blocks(d) if b[1] not in ("profile.2", "profile.2.name")]),
+    "a profile missing": (lambda d: pack([b for b in blocks(d) if b[1] not in ("profile.2", "profile.2.name", "profile.2.plant")]),
                           "unknown block 'profile.3'"),
 }
 
@@ -186,7 +190,7 @@ def test_a_bad_profile_parameter_is_refused_and_can_be_fixed(ctl, data: bytes, t
     (res / "controller.dat").write_bytes(data)
     with pytest.raises(FMUError) as e:
         ControllerInstance(ctl, res, {"profile": 9})
-    assert "parameter profile = 9 must be 0 (the cmd_* inputs) or 1 .. 4" in str(e.value)
+    assert "parameter profile = 9 must be 0 (the cmd_* inputs) or 1 .. 5" in str(e.value)
 
 
 # --- semantics ------------------------------------------------------------------------------------------
@@ -200,7 +204,7 @@ def drive(inst, rows: np.ndarray, dt: float, start: int = 0, stop: int | None = 
     for k in range(start, stop):
         inst.set(**{n: float(rows[n][k]) for n in CV.OBSERVED})
         if commands is not None:
-            inst.set(**dict(zip(CV.COMMANDS, commands[k].tolist())))
+            inst.set(**dict(zip(CV.COMMANDS, commands[k].tolist(), strict=True)))
         inst.time = k * dt
         inst.step(dt)
         out.append(inst.get(CV.ACTUATORS))
@@ -225,7 +229,7 @@ def test_the_law_samples_at_the_start_of_each_step_and_holds(ctl, data: bytes, t
 
 def test_command_inputs_fly_the_same_law_as_the_profile(ctl, data: bytes, tmp_path: Path, transition) -> None:
     r, pl = transition.result, transition.plan
-    cmds = np.column_stack([pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate])
+    cmds = np.column_stack([pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate, pl.vane_offset])
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     a = instantiate(ctl, tmp_path / "a", data)
@@ -345,3 +349,28 @@ def test_fmi3_controller_state_and_resources(ctl_fmus, tmp_path: Path, transitio
     (Path(d) / "resources" / "controller.dat").unlink()
     with pytest.raises(Exception):
         slave(d)
+
+
+def test_the_vane_offset_input_flies_the_mission_profile_law(ctl, data: bytes, tmp_path: Path, mission_flight) -> None:
+    """The mission's heading law puts a wing tip into the wind near the pads (vane offset 90 deg, in
+    profile 5's column): the cmd_* inputs with cmd_vane_offset fly the same law bit for bit, and
+    without it (0: belly into the wind) another one."""
+    res, pl = mission_flight[0].result, mission_flight[0].plan
+    assert np.any(np.isclose(pl.vane_offset, math.pi / 2)) and np.any(pl.vane_offset == 0.0)
+    # the profile cuts the propellers on the pad for 2 s (the law is not called: its state waits);
+    # from the lift-off: hover with the tip into the wind, the climb-out and the cruise belly on
+    start = int(np.argmax(~pl.cut))
+    stop = int(np.searchsorted(pl.t, 40.0))
+    cmds = np.column_stack([pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate, pl.vane_offset])
+    belly = cmds.copy()
+    belly[:, -1] = 0.0
+    outs = []
+    for k, (params, c) in enumerate([({"profile": 5}, None), ({"profile": 0}, cmds), ({"profile": 0}, belly)]):
+        (tmp_path / str(k)).mkdir()
+        inst = instantiate(ctl, tmp_path / str(k), data, params, start_time=0.0 if c is None else float(pl.t[start]))
+        try:
+            outs.append(drive(inst, res, 0.01, start=0 if c is None else start, stop=stop, commands=c)[-(stop - start):])
+        finally:
+            inst.close()
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert np.max(np.abs(outs[2] - outs[0])) > 1.0   # rad/s: the other heading turns the vehicle otherwise

@@ -25,7 +25,7 @@ from ..controller_variables import DATA_FILE, OBSERVED
 from ..linearize import initial_parameters
 from ..parameters import Params
 from ..simulation import RECORD_DEFAULT, FMUError, Unpacked, unpack
-from ..variables import INITIAL_STATE_PARAMETERS
+from ..variables import BY_NAME, INITIAL_STATE_PARAMETERS
 from .control import Controller, ControlDesignError, TrimTable, build_schedule
 from .controller_export import controller_data, profile
 from .masters import Loop, run_c, run_python
@@ -55,7 +55,7 @@ class Design:
 
     def data(self, plant_guid: str = "") -> bytes:
         """The controller FMU's data file: this design with the scenario's plan as profile 1."""
-        return controller_data(self.controller, [profile(self.scenario, self.plan)], plant_guid=plant_guid,
+        return controller_data(self.controller, [profile(self.scenario, self.plan, self.params)], plant_guid=plant_guid,
                                description=f"scenario {self.scenario.source}")
 
 
@@ -68,7 +68,7 @@ def prepare(sc: Scenario, params: Mapping[str, object] | None = None,
         p_des, table = p_sim, table_sim
     else:
         p_des, table = validate(sc, design_params)
-    return p_sim, p_des, table, plan(sc, table)
+    return p_sim, p_des, table, plan(sc, table, p_sim)
 
 
 def design(sc: Scenario, fmu: Unpacked, prepared: tuple[Params, Params, TrimTable, Plan]) -> Design:
@@ -130,9 +130,12 @@ def fly(d: Design, plant: Unpacked, controller: Unpacked, master: str = "auto") 
     init = initial_parameters(pl.start, np.zeros(12))
     init.update(pos_n0=float(pl.pos[0, 0]), pos_e0=float(pl.pos[0, 1]), pos_d0=float(pl.pos[0, 2]),
                 yaw0=float(pl.yaw[0]))
-    real = {k: float(v) for k, v in d.params.items() if k not in INITIAL_STATE_PARAMETERS and k != "solver"}
-    real.update(init)
-    ints = {"solver": int(d.params.get("solver", 0))}
+    # the runner's start values: every parameter of the simulated vehicle (the actuator dynamics, the ground
+    # ... as the scenario sets them), the initial state from the plan
+    sim = {k: v for k, v in d.params.items() if k not in INITIAL_STATE_PARAMETERS}
+    sim.update(init)
+    real = {k: float(v) for k, v in sim.items() if BY_NAME[k].type == "Real"}
+    ints = {k: int(v) for k, v in sim.items() if BY_NAME[k].type == "Integer"}
     out = np.zeros(n + 1, dtype=RESULT_DTYPE)
     flat = out.view((float, len(RESULT_COLUMNS)))
     nrec = 1 + len(RECORD_DEFAULT)

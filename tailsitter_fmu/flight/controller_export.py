@@ -3,7 +3,8 @@ design of ``flight/control.py`` (trim table, gain schedule, limits, heading law)
 profiles of scenarios, written for the C law of ``fmu_src/ctl_law.c``; and a controller FMU with
 another data file, made from a built one without a compiler.
 
-Format, version 1 (all integers and floats little-endian)::
+Format, version 2 (all integers and floats little-endian; version 1, without the profiles'
+``vane_offset`` column and ``profile.k.plant``, is refused: the heading law would fly another reference)::
 
     magic "TSCTLDAT" | u32 version | u32 number of blocks | blocks | u32 CRC-32 of everything before
     block: u8 kind ('d': float64 table, 's': UTF-8 text) | u8 name length | name | u32 rows | u32 cols
@@ -11,8 +12,11 @@ Format, version 1 (all integers and floats little-endian)::
 
 Blocks: ``vehicle`` (1 x N, the vehicle parameters the law was designed on) with ``vehicle.names``,
 ``settings`` (1 x 14, SETTINGS) with ``settings.names``, ``trim`` (n x 4: V, theta, omega, delta),
-``gains`` (n x 61: V, then K row-major 4 x 15), ``profile.1`` ... ``profile.P`` (rows x 14,
-PROFILE_COLUMNS) each with ``profile.k.name``, and the texts ``plant_guid`` and ``description``.
+``gains`` (n x 61: V, then K row-major 4 x 15), ``profile.1`` ... ``profile.P`` (rows x 15,
+PROFILE_COLUMNS) each with ``profile.k.name`` and ``profile.k.plant`` (the TailSitter parameters beyond
+the vehicle that the profile's scenario sets, ``name=value`` separated by commas, e.g. the mission's
+``actuator_dynamics=1,ground_contact=1``: for the system files, not read by the C law), and the texts
+``plant_guid`` and ``description``.
 """
 
 from __future__ import annotations
@@ -23,25 +27,25 @@ import struct
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..controller_variables import DATA_FILE
-from ..variables import VEHICLE_PARAMETERS
+from ..variables import BY_NAME, INITIAL_STATE_PARAMETERS, VEHICLE_PARAMETERS
 from .control import NZ, Controller, GainSchedule
 from .heading import HeadingLaw
 from .plan import Plan
 from .settings import Scenario
 
 MAGIC = b"TSCTLDAT"
-VERSION = 1
+VERSION = 2
 SETTINGS: tuple[str, ...] = ("omega_min", "wind_tau", "position_clip", "integral_clip", "weathervane", "engage_speed",
                              "release_speed", "dead_band_deg", "max_rate_deg", "max_accel_deg", "time_constant",
                              "wind_filter", "blend_start", "blend_end")
 PROFILE_COLUMNS: tuple[str, ...] = ("t", "pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e",
-                                    "acc_d", "yaw", "yaw_rate", "cut", "phase")
+                                    "acc_d", "yaw", "yaw_rate", "vane_offset", "cut", "phase")
 MAX_PROFILES = 64
 MAX_BYTES = 64 * 1024 * 1024
 RESOURCE = f"resources/{DATA_FILE}"
@@ -56,7 +60,8 @@ class Profile:
     """A reference profile: the plan of a scenario at its communication points (PROFILE_COLUMNS)."""
 
     name: str
-    rows: np.ndarray  # (n, 14)
+    rows: np.ndarray  # (n, 15)
+    plant: dict[str, float | int] = field(default_factory=dict)  # the plant settings beyond the vehicle
 
 
 @dataclass(frozen=True)
@@ -80,12 +85,44 @@ class ControllerData:
         return self.gains[:, 1:].reshape(-1, 4, NZ)
 
 
-def profile(sc: Scenario, pl: Plan) -> Profile:
-    """The profile of a scenario's plan: what the Python runner hands its controller at every step."""
-    rows = np.column_stack([pl.t, pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate, pl.cut.astype(float),
+def plant_settings(params: Mapping[str, float | int]) -> dict[str, float | int]:
+    """The TailSitter parameters of ``params`` beyond the vehicle and the initial state that differ from
+    the FMU's defaults (the actuator dynamics, the ground, the solver ...): what a profile's flight
+    needs besides the design."""
+    out: dict[str, float | int] = {}
+    for k, v in params.items():
+        var = BY_NAME.get(k)
+        if var is None or var.causality != "parameter" or k in VEHICLE_PARAMETERS or k in INITIAL_STATE_PARAMETERS:
+            continue
+        val = int(v) if var.type == "Integer" else float(v)
+        if val != var.start:
+            out[k] = val
+    return out
+
+
+def profile(sc: Scenario, pl: Plan, params: Mapping[str, float | int] | None = None) -> Profile:
+    """The profile of a scenario's plan: what the Python runner hands its controller at every step;
+    ``params`` (the simulated vehicle, default the scenario's) give its plant settings."""
+    rows = np.column_stack([pl.t, pl.pos, pl.vel, pl.acc, pl.yaw, pl.yaw_rate, pl.vane_offset, pl.cut.astype(float),
                             np.asarray(pl.phase, dtype=float)])
     name = sc.common.name or sc.kind
-    return Profile(name=name[:47], rows=np.ascontiguousarray(rows, dtype=float))
+    return Profile(name=name[:47], rows=np.ascontiguousarray(rows, dtype=float),
+                   plant=plant_settings(sc.params() if params is None else params))
+
+
+def _plant_text(plant: Mapping[str, float | int]) -> str:
+    return ",".join(f"{k}={v!r}" for k, v in plant.items())
+
+
+def _plant_parse(text: str) -> dict[str, float | int]:
+    out: dict[str, float | int] = {}
+    for item in filter(None, text.split(",")):
+        k, _, v = item.partition("=")
+        var = BY_NAME.get(k)
+        if var is None or var.causality != "parameter":
+            raise ControllerDataError(f"profile plant settings: {k!r} is not a TailSitter parameter")
+        out[k] = int(v) if var.type == "Integer" else float(v)
+    return out
 
 
 def settings_of(ctl: Controller) -> dict[str, float]:
@@ -137,7 +174,8 @@ def controller_data(ctl: Controller, profiles: Sequence[Profile], plant_guid: st
                                       f"{len(PROFILE_COLUMNS)})")
         if rows.shape[0] > 1 and not np.all(np.diff(rows[:, 0]) > 0):
             raise ControllerDataError(f"profile {k} ({prof.name}): the times must increase")
-        blocks += [_block_d(f"profile.{k}", rows), _block_s(f"profile.{k}.name", prof.name)]
+        blocks += [_block_d(f"profile.{k}", rows), _block_s(f"profile.{k}.name", prof.name),
+                   _block_s(f"profile.{k}.plant", _plant_text(prof.plant))]
     blocks += [_block_s("plant_guid", plant_guid), _block_s("description", description)]
     body = MAGIC + struct.pack("<II", VERSION, len(blocks)) + b"".join(blocks)
     out = body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
@@ -172,7 +210,8 @@ def read(data: bytes) -> ControllerData:
     k = 1
     profiles = []
     while f"profile.{k}" in blocks:
-        profiles.append(Profile(blocks.get(f"profile.{k}.name", ""), blocks[f"profile.{k}"]))
+        profiles.append(Profile(blocks.get(f"profile.{k}.name", ""), blocks[f"profile.{k}"],
+                                _plant_parse(blocks.get(f"profile.{k}.plant", ""))))
         k += 1
     return ControllerData(vehicle=dict(zip(names, blocks["vehicle"][0].tolist())),
                           settings=dict(zip(blocks["settings.names"].split(","), blocks["settings"][0].tolist())),

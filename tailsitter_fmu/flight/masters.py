@@ -180,9 +180,10 @@ def _raw(inst: Instance, name: str, proto):
 class ControllerInstance(Instance):
     """An Instance of the controller FMU whose resource location is ``resources`` (its data file)."""
 
-    def __init__(self, fmu: Unpacked, resources: Path, params: dict, name: str = "controller"):
+    def __init__(self, fmu: Unpacked, resources: Path, params: dict, name: str = "controller",
+                 start_time: float = 0.0):
         self._resources = resources
-        super().__init__(fmu, params=params, name=name)
+        super().__init__(fmu, params=params, name=name, start_time=start_time)
 
     def __post_init__(self) -> None:   # Instance's, with fmi2Instantiate's resource location ours
         from fmpy.fmi2 import FMU2Slave, fmi2CoSimulation

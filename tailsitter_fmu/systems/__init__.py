@@ -78,6 +78,7 @@ def flight(controller_fmu: str | Path, profile: int = 1) -> Flight:
         if data.vehicle[k] != BY_NAME[k].start:
             plant[k] = float(data.vehicle[k])
     plant["solver"] = 0
+    plant.update(prof.plant)   # the profile's plant settings (the mission: actuator lags and ground contact on)
     t = prof.rows[:, 0]
     step = float(t[1] - t[0]) if t.size > 1 else 0.01
     return Flight(name=prof.name or f"profile {profile}", plant=plant, controller={"profile": profile},
