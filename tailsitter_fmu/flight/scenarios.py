@@ -496,13 +496,16 @@ def _resolve_fmu(fmu: str | Path | Unpacked | None) -> tuple[Unpacked, bool]:
 
 def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, params: Mapping[str, object] | None = None,
         design_params: Mapping[str, object] | None = None, progress: bool = False,
-        on_validated: Callable[[], None] | None = None) -> ScenarioResult:
+        on_validated: Callable[[], None] | None = None,
+        on_rows: Callable[[np.ndarray], None] | None = None) -> ScenarioResult:
     """Validate, design the controller, fly the scenario through the FMU.
 
     ``params``: extra overrides for the simulated vehicle (over the file's [parameters]).
     ``design_params``: overrides for the vehicle the controller is designed on (default: the
     simulated one); robustness studies design on the nominal vehicle and fly a perturbed one.
     ``on_validated`` is called once validation passed (before any FMU instance exists).
+    ``on_rows`` (live display) is called during the flight with the rows recorded since its last
+    call (a slice of the result array, same dtype), every ~0.1 s of simulated time and at the end.
     """
     p_sim, table_sim = validate(sc, params)
     if design_params is None:
@@ -520,7 +523,7 @@ def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, params: Mapping[
             raise FlightError(f"controller design failed: {e}") from None
         except FMUError as e:
             raise FlightError(f"FMI call failed while linearising the FMU: {e}") from None
-        result = _fly(sc, unpacked, p_sim, Controller(schedule, p_des), pl, progress)
+        result = _fly(sc, unpacked, p_sim, Controller(schedule, p_des), pl, progress, on_rows)
     finally:
         if owns:
             unpacked.close()
@@ -528,7 +531,8 @@ def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, params: Mapping[
                           params=p_sim)
 
 
-def _fly(sc: Scenario, fmu: Unpacked, params: Params, ctl: Controller, pl: Plan, progress: bool) -> np.ndarray:
+def _fly(sc: Scenario, fmu: Unpacked, params: Params, ctl: Controller, pl: Plan, progress: bool,
+         on_rows: Callable[[np.ndarray], None] | None = None) -> np.ndarray:
     dt = sc.step
     n = pl.t.size - 1
     init = initial_parameters(pl.start, np.zeros(12))
@@ -542,6 +546,7 @@ def _fly(sc: Scenario, fmu: Unpacked, params: Params, ctl: Controller, pl: Plan,
     inputs = ["omega1", "omega2", "delta1", "delta2", "wind_n", "wind_e", "wind_d"]
     bar = None
     t = 0.0
+    rows_every, rows_sent = max(1, round(0.1 / dt)), 0  # live display: ~0.1 s of flight per call
     try:
         inst = Instance(fmu, params=sim_params, name=f"scenario-{sc.kind}")
     except FMUError as e:
@@ -571,6 +576,9 @@ def _fly(sc: Scenario, fmu: Unpacked, params: Params, ctl: Controller, pl: Plan,
                 inst.step(dt)
             if bar is not None:
                 bar.update(1)
+            if on_rows is not None and (k + 1 - rows_sent >= rows_every or k == n):
+                on_rows(out[rows_sent:k + 1])
+                rows_sent = k + 1
     except FMUError as e:
         raise FlightError(f"FMI call failed at t = {t:.3f} s: {e}") from None
     finally:
