@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 import viser
 
-from test_viewer_browser import pose_is, wait_for
+from test_viewer_browser import CHART, chart_colours, chart_image, pose_is, wait_for, wait_overlay_at
 from viewer.app import ViewerApp
-from viewer.browser import BrowserMissing, browser_page, canvas_has_pixels, chromium_path, wait_live
+from viewer.browser import BrowserMissing, browser_page, canvas_has_pixels, chromium_path, colour_pixels, wait_live
 from viewer.cli import load_geometry
 from viewer.export import free_port
 from viewer.loading import load_trajectory
@@ -45,12 +45,19 @@ def test_real_fmu_trajectory(fmu_path: Path, tmp_path: Path, artifacts_dir: Path
         with browser_page(1280, 800) as page:
             page.goto(f"http://127.0.0.1:{port}")
             wait_live(server, page, timeout=40.0)
-            thumb = page.locator(f'[id="{app.time_slider._impl.uuid}"]').get_by_role("slider")
+            s = app.session()
+            page.wait_for_selector(f"{CHART} canvas", timeout=20000)
+            thumb = page.locator(f'[id="{s.panels.time_slider._impl.uuid}"]').get_by_role("slider")
             thumb.focus()
             thumb.press("End")
-            wait_for(lambda: pose_is(app, traj.t1), what="the last sample of the FMU trajectory")
-            time.sleep(1.0)
+            wait_for(lambda: pose_is(s, traj.t1), what="the last sample of the FMU trajectory")
+            wait_overlay_at(page, traj.t1)
             assert canvas_has_pixels(page)
+            # a plain FMPy result (no phase, no setpoints): every chart draws (here delta1 = delta2 and
+            # omega curves may coincide: the one drawn last covers the other, so one colour per chart)
+            for i, colours in enumerate(chart_colours(page)):
+                img = chart_image(page, i)
+                assert max(colour_pixels(img, c, 45) for c in colours) > 30, f"chart {i} is blank"
             page.screenshot(path=str(artifacts_dir / "viewer_real_fmu.png"))
     finally:
         app.close()

@@ -14,9 +14,8 @@ from viewer.decimate import decimate, decimate_indices, uniform_indices
 from viewer.frames import attitude_to_view, ned_to_view, quat_from_euler_zyx, quat_to_matrix
 from viewer.loading import LoadError, load_envelope, load_trajectory, parse_envelope, parse_trajectory
 from viewer.playback import TrajectorySampler
-from viewer.plots import CursorPlot
-from viewer.scene import VehicleGeometry
 from viewer.synthetic import envelope_rows, hover_to_cruise, write_csv, write_envelope_csv
+from viewer.vehicle import VehicleGeometry
 
 ROOT = Path(__file__).resolve().parent.parent
 DEG = math.pi / 180
@@ -116,7 +115,7 @@ def test_load_fmpy_csv_and_npy(tmp_path: Path) -> None:
 
 
 def test_optional_columns_may_be_missing(tmp_path: Path) -> None:
-    r = hover_to_cruise(duration=2.0, rate=20.0)
+    r = hover_to_cruise(duration=2.0, rate=20.0, scenario_columns=False)
     keep = ("time", "pos_n", "pos_e", "pos_d", "quat_w", "quat_x", "quat_y", "quat_z")
     p = tmp_path / "min.csv"
     write_csv(str(p), r[list(keep)])
@@ -200,16 +199,6 @@ def test_sampler_interpolates_and_clamps(good_csv: Path) -> None:
     assert abs(s.angle2[-1] - np.trapezoid(t["omega2"], t.time)) < 1e-6 * abs(s.angle2[-1])
 
 
-def test_cursor_plot_inserts_a_vertical_line() -> None:
-    x = np.linspace(0, 10, 11)
-    m = CursorPlot.make(x, [x ** 2])
-    xx, y, cur = m.data(3.5)
-    assert len(xx) == 13 and np.all(np.diff(xx) >= 0)
-    k = int(np.flatnonzero(np.isfinite(cur))[0])
-    assert xx[k] == xx[k + 1] == 3.5 and cur[k] == 0 and cur[k + 1] == 100
-    assert np.isclose(y[k], np.interp(3.5, x, x ** 2))
-
-
 def test_geometry_from_parameters() -> None:
     from tailsitter_fmu.parameters import default_parameters
 
@@ -261,10 +250,14 @@ def test_ground_grid_is_a_few_lines_covering_the_track() -> None:
     from viewer.scene import grid_segments, ground_extent
 
     pos = np.array([[0.0, 0.0, 0.0], [215.0, 393.0, 40.0]])
-    cx, cy, w, h = ground_extent(pos)
+    cx, cy, w, h = ground_extent(pos)  # default margin: 40 % of the track's size around it
+    assert w >= 215.0 + 2 * 0.4 * 393.0 - 10 and h >= 393.0 * 1.8 - 10
+    cx, cy, w, h = ground_extent(pos, margin=5.0)
     seg, col, sp = grid_segments(cx, cy, w, h)
     assert sp == 20.0 and seg.shape[1:] == (2, 3) and col.shape == (seg.shape[0], 2, 3)
     assert seg.shape[0] <= 2 * 26 and np.all(seg[:, :, 2] == 0.0)
+    seg_low, _, _ = grid_segments(cx, cy, w, h, z=-12.5)  # the grid sits at the ground height
+    assert np.all(seg_low[:, :, 2] == -12.5)
     assert seg[:, :, 0].min() <= 0.0 <= 215.0 <= seg[:, :, 0].max()
     assert seg[:, :, 1].min() <= 0.0 <= 393.0 <= seg[:, :, 1].max()
     _, _, sp_small = grid_segments(0.0, 0.0, 20.0, 20.0)
@@ -285,7 +278,8 @@ def test_vehicle_is_placed_in_scene_units_and_scaled_part_by_part() -> None:
     import viser
 
     from viewer.export import free_port
-    from viewer.scene import SCENE_SCALE, VehicleModel, VehicleState, from_scene
+    from viewer.scene import SCENE_SCALE, from_scene
+    from viewer.vehicle import VehicleModel, VehicleState
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:

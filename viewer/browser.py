@@ -113,6 +113,35 @@ def count_frames(page: Any, seconds: float) -> float:
     return (len(frames) - 1) / ((frames[-1] - frames[0]) / 1000.0)
 
 
+def png_array(png: bytes) -> Any:
+    """A PNG (a playwright screenshot) as an (H, W, 3) uint8 array."""
+    import io
+
+    import numpy as np
+    from PIL import Image  # matplotlib depends on pillow
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+
+def hex_rgb(h: str) -> tuple[int, int, int]:
+    n = int(h.lstrip("#"), 16)
+    return (n >> 16) & 255, (n >> 8) & 255, n & 255
+
+
+def colour_pixels(img: Any, rgb: tuple[int, int, int] | str, tol: int = 40) -> int:
+    """Pixels of ``img`` within ``tol`` (largest channel difference) of the colour ``rgb``."""
+    import numpy as np
+
+    c = np.array(hex_rgb(rgb) if isinstance(rgb, str) else rgb, dtype=np.int16)
+    d = np.abs(np.asarray(img, dtype=np.int16) - c[None, None, :]).max(axis=2)
+    return int(np.count_nonzero(d <= tol))
+
+
+def element_image(locator: Any) -> Any:
+    """What a person sees of an element (a screenshot of its box, overlays included)."""
+    return png_array(locator.screenshot())
+
+
 def canvas_has_pixels(page: Any) -> bool:
     """True if the 3D canvas has drawn something other than a single flat colour (via a screenshot)."""
     import io

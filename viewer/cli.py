@@ -1,4 +1,4 @@
-"""Command line: ``python -m viewer RESULT.csv [--envelope E.csv] [--params FILE] [--port N] [--host H]``."""
+"""Command line: ``python -m viewer RESULT.csv [MORE.csv ...] [--envelope E.csv] [--params FILE] [--port N] [--host H]``."""
 
 from __future__ import annotations
 
@@ -12,15 +12,18 @@ from tailsitter_fmu.files import OutputPathError, check_writable
 from tailsitter_fmu.parameters import ParameterError, default_parameters, load_parameter_file, with_overrides
 
 from .loading import LoadError, load_envelope, load_trajectory
-from .scene import GeometryError, VehicleGeometry
+from .runs import MAX_RUNS
+from .vehicle import GeometryError, VehicleGeometry
 
 
 def build_parser() -> argparse.ArgumentParser:
     prog = "tailsitter-viewer" if Path(sys.argv[0]).stem == "tailsitter-viewer" else "python -m viewer"
     ap = argparse.ArgumentParser(prog=prog, description=(
-        "3D web viewer of a tail-sitter trajectory (FMPy CSV or structured .npy) with playback, "
-        "readouts, plots, a trim-envelope view and offline HTML export."))
-    ap.add_argument("result", help="trajectory file: FMPy CSV (write_csv) or .npy structured array")
+        "3D web viewer of tail-sitter flights (FMPy CSV or structured .npy): playback, HUD, plots of any "
+        "signal against its setpoint, several runs compared on one timeline, the trim envelope linked to "
+        "the flight, offline HTML export."))
+    ap.add_argument("result", nargs="+", help="trajectory file(s): FMPy CSV (write_csv) or .npy structured array; "
+                    f"the first is the primary run, the others (up to {MAX_RUNS} in all) are compared with it")
     ap.add_argument("--envelope", metavar="ENVELOPE.csv", help="trim envelope CSV (theta_deg, airspeed, omega, delta_deg, ...)")
     ap.add_argument("--params", metavar="FILE", help="vehicle parameter file (TOML or JSON) for the geometry")
     ap.add_argument("--port", type=int, default=8080, help="port of the web server (default 8080)")
@@ -29,9 +32,13 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def load_geometry(params: str | None) -> VehicleGeometry:
+def load_params(params: str | None) -> dict[str, float]:
     over = load_parameter_file(params) if params else {}
-    return VehicleGeometry.from_parameters(with_overrides(default_parameters(), over))
+    return dict(with_overrides(default_parameters(), over))
+
+
+def load_geometry(params: str | None) -> VehicleGeometry:
+    return VehicleGeometry.from_parameters(load_params(params))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -40,8 +47,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if not 0 < args.port < 65536:
             raise LoadError(f"--port {args.port} is not a valid port number (1..65535)")
-        geom = load_geometry(args.params)
-        traj = load_trajectory(args.result)
+        if len(args.result) > MAX_RUNS:
+            raise LoadError(f"{len(args.result)} result files: at most {MAX_RUNS} runs can be compared at once")
+        params = load_params(args.params)
+        geom = VehicleGeometry.from_parameters(params)
+        trajs = [load_trajectory(r) for r in args.result]
         env = load_envelope(args.envelope) if args.envelope else None
         if args.export_html:
             check_writable(args.export_html)
@@ -53,7 +63,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .export import export_html
 
         try:
-            out = export_html(traj, geom, args.export_html)
+            from .runs import RunSet
+
+            runs = RunSet(trajs, float(params.get("ground_d", 0.0)))
+            out = export_html(runs, geom, args.export_html, envelope=env, params=params)
         except OSError as e:
             print(f"{ap.prog}: error: cannot write {args.export_html!r}: {e}", file=sys.stderr)
             return 2
@@ -69,9 +82,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as e:
         print(f"{ap.prog}: error: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
         return 2
-    app = ViewerApp(server, traj, geom, env, source=Path(args.result))
+    app = ViewerApp(server, trajs, geom, env, source=Path(args.result[0]), params=params)
     host = "localhost" if args.host in ("127.0.0.1", "0.0.0.0", "") else args.host
-    print(f"viewer: showing {traj.name} ({traj.n} samples, {traj.duration:.2f} s)")
+    for t in trajs:
+        print(f"viewer: showing {t.name} ({t.n} samples, {t.duration:.2f} s)")
     print(f"viewer: open http://{host}:{server.get_port()}", flush=True)
     try:
         while True:

@@ -1,7 +1,9 @@
-"""Envelope view: trim curves against pitch (or angle of attack) and the aircraft at a chosen trim point.
+"""Envelope view: the trim point chosen in the GUI, shown as an aircraft in that attitude.
 
 A trim point at pitch theta and airspeed V: attitude roll 0, pitch theta, yaw 0, flying north at V
 (relative wind from the north), propellers at omega1 = -omega, omega2 = +omega, elevons at delta.
+The trim curves themselves (paper Fig. 11, with the limits and the flight's operating point) are
+drawn by the browser overlay (web/envelope.js); the chosen point is sent to it with the clock.
 """
 
 from __future__ import annotations
@@ -17,11 +19,10 @@ import viser
 
 from .frames import attitude_to_view, ned_to_view, quat_from_euler_zyx
 from .loading import Envelope
-from .plots import CursorPlot, series_config
-from .scene import WORLD, VehicleGeometry, VehicleModel, VehicleState
+from .vehicle import VehicleGeometry, VehicleModel, VehicleState
 
 FloatArray = npt.NDArray[np.float64]
-X_AXES = {"pitch theta (deg)": "theta_deg", "angle of attack alpha (deg)": "alpha_deg"}
+RPM = 60.0 / (2.0 * math.pi)
 
 
 def trim_state(env: Envelope, i: int, position: FloatArray, spin_time: float = 0.0) -> VehicleState:
@@ -39,98 +40,51 @@ def trim_state(env: Envelope, i: int, position: FloatArray, spin_time: float = 0
 
 
 class EnvelopeView:
-    """GUI folder 'Envelope' and the trim-point vehicle ``/trim``."""
+    """GUI folder 'Envelope' of one tab and that tab's trim-point vehicle."""
 
-    def __init__(self, server: viser.ViserServer, geom: VehicleGeometry, folder: viser.GuiFolderHandle,
-                 on_toggle: Callable[[bool], None], on_upload: Callable[[viser.GuiEvent], None]) -> None:
+    def __init__(self, server: viser.ViserServer, scene: viser.SceneApi, gui: viser.GuiApi, root: str,
+                 geom: VehicleGeometry, folder: viser.GuiFolderHandle, position: FloatArray,
+                 on_toggle: Callable[[bool], None], on_upload: Callable[[viser.GuiEvent], None],
+                 on_point: Callable[[], None]) -> None:
         self.server = server
         self.geom = geom
         self.env: Envelope | None = None
         self._on_toggle = on_toggle
-        self.position = np.array([0.0, 0.0, 3.0 * geom.size])
-        self.vehicle = VehicleModel(server.scene, f"{WORLD}/trim", geom)
+        self._on_point = on_point
+        self.position = np.asarray(position, dtype=np.float64)
+        self.vehicle = VehicleModel(scene, f"{root}/trim", geom)
         self.vehicle.set_visible(False)
-        self._lock = threading.Lock()
         self._stop = threading.Event()
         self.active = False
         self.updates = 0
-        gui = server.gui
         with folder:
             self.info = gui.add_markdown("No envelope loaded (start with `--envelope FILE` or upload one).")
             self.upload = gui.add_upload_button("Load envelope CSV", icon=viser.Icon.UPLOAD, mime_type="text/csv")
             self.upload.on_upload(on_upload)
             self.show = gui.add_checkbox("Show trim point", False, disabled=True,
                                          hint="Shows the aircraft in the chosen trim attitude (pauses the flight)")
-            self.point = gui.add_slider("Trim point", 0, 1, 1, 0, disabled=True)
-            self.xaxis = gui.add_dropdown("Plot against", tuple(X_AXES)[:1], initial_value=tuple(X_AXES)[0])
+            self.point = gui.add_slider("Trim point", 0, 1, 1, 0, disabled=True,
+                                        hint="Also: click a trim curve in the plots' Envelope tab")
             self.readout = gui.add_markdown("")
-            self.plots: list[viser.GuiUplotHandle] = []
-            self._plot_models: list[CursorPlot] = []
-            self._plot_folder = gui.add_folder("Trim curves", expand_by_default=True)
         self.show.on_update(lambda _: self._toggle())
         self.point.on_update(lambda _: self.refresh())
-        self.xaxis.on_update(lambda _: self._rebuild_plots())
         self._thread = threading.Thread(target=self._spin, name="viewer-trim-spin", daemon=True)
         self._thread.start()
 
-    # --- data -------------------------------------------------------------------------------------
-    def set_envelope(self, env: Envelope) -> None:
-        with self._lock:
-            self.env = env
-        self.info.content = (f"**{env.name}**: {env.n} trim points, branch(es) {', '.join(env.branches())}.")
+    def set_envelope(self, env: Envelope | None) -> None:
+        self.env = env
+        if env is None:
+            return
+        self.info.content = (f"**{env.name}**: {env.n} trim points, branch(es) {', '.join(env.branches())}. "
+                             "Curves: *Envelope* tab of the plots.")
         self.point.max = max(1, env.n - 1)
         self.point.value = min(int(self.point.value), env.n - 1)
         self.point.disabled = env.n < 2
         self.show.disabled = False
-        opts = tuple(k for k, c in X_AXES.items() if env.has(c))
-        self.xaxis.options = opts
-        self.xaxis.value = opts[0]
-        self._rebuild_plots()
         self.refresh()
 
-    def _rebuild_plots(self) -> None:
-        env = self.env
-        if env is None:
-            return
-        for p in self.plots:
-            p.remove()
-        self.plots, self._plot_models = [], []
-        xcol = X_AXES.get(self.xaxis.value, "theta_deg")
-        order = np.argsort(env[xcol], kind="stable")
-        x = env[xcol][order]
-        branches = env.branches()
-        br = np.array(env.branch)[order]
-        specs = [("airspeed", "airspeed (m/s)", 1.0), ("delta_deg", "elevon delta (deg)", 1.0),
-                 ("omega", "propeller omega (rad/s)", 1.0)]
-        if env.has("thrust"):
-            specs.append(("thrust", "thrust per propeller (N)", 1.0))
-        xlabel = self.xaxis.value
-        with self._plot_folder:
-            for col, title, k in specs:
-                y = env[col][order] * k
-                ys = [np.where(br == b, y, np.nan) for b in branches]
-                model = CursorPlot.make(x, ys)
-                ser = list(series_config(xlabel, [f"branch {b}" for b in branches], "selected"))
-                for s in ser[1:-1]:
-                    s["points"] = {"show": True, "size": 4}
-                handle = self.server.gui.add_uplot(model.data(None), tuple(ser), title=title, aspect=1.6, scales={"x": {"time": False}})  # type: ignore[arg-type]
-                self.plots.append(handle)
-                self._plot_models.append(model)
-        self._update_cursor()
-
-    def _update_cursor(self) -> None:
-        env = self.env
-        if env is None:
-            return
-        i = int(self.point.value)
-        xcol = X_AXES.get(self.xaxis.value, "theta_deg")
-        xc = float(env[xcol][i])
-        for h, m in zip(self.plots, self._plot_models):
-            h.data = m.data(xc)
-
-    # --- selection and display --------------------------------------------------------------------
     def selected(self) -> int:
-        return int(self.point.value)
+        return int(self.point.value) if self.env is not None else -1
 
     def refresh(self) -> None:
         env = self.env
@@ -141,14 +95,14 @@ class EnvelopeView:
         if env.has("alpha_deg"):
             rows.append(("angle of attack", f"{env['alpha_deg'][i]:.2f} deg"))
         rows += [("airspeed", f"{env['airspeed'][i]:.2f} m/s"), ("elevons delta", f"{env['delta_deg'][i]:.2f} deg"),
-                 ("propellers omega", f"{env['omega'][i]:.1f} rad/s ({env['omega'][i] * 60 / (2 * math.pi):.0f} rpm)")]
+                 ("propellers omega", f"{abs(env['omega'][i]) * RPM:.0f} rpm ({env['omega'][i]:.1f} rad/s)")]
         if env.has("thrust"):
             rows.append(("thrust", f"{env['thrust'][i]:.3f} N per propeller"))
         rows.append(("branch", env.branch[i]))
         if env.has("within_limits"):
             rows.append(("within omega/delta limits", "yes" if env["within_limits"][i] else "**no**"))
         self.readout.content = "| | |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows)
-        self._update_cursor()
+        self._on_point()
         if self.active:
             self._draw()
 

@@ -252,6 +252,18 @@ def _check_trajectory(cols: dict[str, FloatArray], name: str) -> Trajectory:
     return Trajectory(name=name, columns=cols)
 
 
+def trajectory_from_array(arr: np.ndarray, name: str) -> Trajectory:
+    """A structured array (FMPy's result layout, a scenario's rows) as a checked :class:`Trajectory`."""
+    if arr.dtype.names is None:
+        raise LoadError(f"{name}: a trajectory array must be structured (named fields), got {arr.dtype}")
+    arr = np.atleast_1d(arr)
+    if arr.shape[0] == 0:
+        raise LoadError(f"{name}: the array holds no samples")
+    cols = {f: np.asarray(arr[f], dtype=np.float64).reshape(-1) for f in arr.dtype.names
+            if np.issubdtype(arr.dtype[f], np.number)}
+    return _check_trajectory(cols, name)
+
+
 def parse_trajectory(data: bytes, name: str) -> Trajectory:
     """Parse trajectory bytes (FMPy CSV or structured .npy) into a :class:`Trajectory`."""
     if len(data) == 0:

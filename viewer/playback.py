@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from .frames import attitude_to_view, ned_to_view, quat_to_matrix, slerp
 from .loading import Trajectory
-from .scene import VehicleState
+from .vehicle import VehicleState
 
 FloatArray = npt.NDArray[np.float64]
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -61,6 +61,16 @@ class TrajectorySampler:
             vel = np.zeros((traj.n, 3))
         self.rel_wind_view = ned_to_view(wind - vel)
         self.wind_view = ned_to_view(wind)
+        self.vel_view = ned_to_view(vel)
+        self.has_thrust = traj.has("thrust1", "thrust2")
+        self.thrust1 = traj["thrust1"] if self.has_thrust else z
+        self.thrust2 = traj["thrust2"] if self.has_thrust else z
+        self.has_force = traj.has("F_x", "F_y", "F_z")
+        if self.has_force:
+            Rv = quat_to_matrix(self.q_view)
+            self.force_view = np.einsum("nij,nj->ni", Rv, np.stack([traj["F_x"], traj["F_y"], traj["F_z"]], axis=-1))
+        else:
+            self.force_view = np.zeros((traj.n, 3))
 
     def _bracket(self, t: float) -> tuple[int, int, float]:
         tt = self.time
@@ -90,6 +100,9 @@ class TrajectorySampler:
             omega1=lerp(self.omega1), omega2=lerp(self.omega2),
             rel_wind=self.rel_wind_view[i] + s * (self.rel_wind_view[j] - self.rel_wind_view[i]),
             wind=self.wind_view[i] + s * (self.wind_view[j] - self.wind_view[i]) if self.has_wind else None,
+            velocity=self.vel_view[i] + s * (self.vel_view[j] - self.vel_view[i]),
+            thrust=(lerp(self.thrust1), lerp(self.thrust2)) if self.has_thrust else None,
+            force=self.force_view[i] + s * (self.force_view[j] - self.force_view[i]) if self.has_force else None,
         )
 
 
