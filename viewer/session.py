@@ -171,6 +171,9 @@ class Session:
                 return
             self._refresh_paths(len(self.views) - 1)
             self.panels.live.visible = False
+            if self.live_follow and not self.playback.playing:
+                self.playback.seek(self.app.runs.t1)
+            self._set_slider(self.playback.time)
             self.show_time(self.playback.time, force=True)
 
     def set_live_follow(self, on: bool) -> None:
