@@ -48,11 +48,14 @@ class LiveViewer:
         self.rows: list[np.ndarray] = []
         self.n = 0
         self._pushed = 0
-        self._last_push = 0.0
         self._wall0: float | None = None
         self._t0 = 0.0
         self._lock = threading.Lock()
         self._waiting = self.server.gui.add_markdown("**Waiting for the simulation to start...**")
+        self._stop = threading.Event()
+        # rows are pushed to the tabs from here, every PUSH_PERIOD, whatever the pace of the flight
+        self._flusher = threading.Thread(target=self._flush_loop, name="viewer-live-flush", daemon=True)
+        self._flusher.start()
 
     @property
     def url(self) -> str:
@@ -79,12 +82,21 @@ class LiveViewer:
             if self._wall0 is None:
                 self._wall0 = now
                 self._t0 = float(rows["time"][0])
-            if self.app is None or now - self._last_push >= PUSH_PERIOD:
+            if self.app is None:
                 self._push()
         if self.realtime:
             ahead = (float(rows["time"][-1]) - self._t0) - (time.perf_counter() - (self._wall0 or 0.0))
             if ahead > 0:
                 time.sleep(ahead)
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(PUSH_PERIOD):
+            with self._lock:
+                if self.app is not None and self._pushed < self.n and not self.done:
+                    try:
+                        self._push()
+                    except Exception as e:  # keep flushing; the flight goes on
+                        print(f"viewer: live update failed: {e}")
 
     def _trajectory(self):  # type: ignore[no-untyped-def]
         arr = np.concatenate(self.rows) if len(self.rows) > 1 else self.rows[0]
@@ -97,7 +109,6 @@ class LiveViewer:
         except LoadError as e:  # e.g. the state became non-finite: show what came before, say why
             print(f"viewer: live rows not shown: {e}")
             return
-        self._last_push = time.perf_counter()
         ground_d = float(self.params.get("ground_d", 0.0))
         if self.app is None:
             from .app import ViewerApp
@@ -121,6 +132,7 @@ class LiveViewer:
                 s.live_done()
 
     def close(self) -> None:
+        self._stop.set()
         if self.app is not None:
             self.app.close()
         self.server.stop()
