@@ -44,6 +44,7 @@ def browser_page(width: int = 1280, height: int = 800) -> Iterator[Any]:
                                                         viewport={"width": width, "height": height})
             try:
                 page = ctx.pages[0] if ctx.pages else ctx.new_page()
+                page.tsv_profile = profile  # lets the bench find this browser's processes
                 yield page
             finally:
                 ctx.close()

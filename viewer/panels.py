@@ -60,6 +60,7 @@ class Panels:
             self.track = gui.add_checkbox("Ground track", o.track)
             self.heights = gui.add_checkbox("Height line and shadow", o.heights)
             self.north = gui.add_checkbox("North marker", o.north)
+            self.grid = gui.add_checkbox("Ground grid", o.grid)
             self.air = gui.add_checkbox("Relative wind arrow (blue)", o.air)
             self.wind = gui.add_checkbox("Wind arrow (cyan)", o.wind)
             self.velocity = gui.add_checkbox("Velocity arrow (green)", o.velocity)
@@ -93,7 +94,7 @@ class Panels:
         self.hud.on_update(lambda _: s.set_overlay_option("hud", bool(self.hud.value)))
         self.plots.on_update(lambda _: s.set_overlay_option("plots", bool(self.plots.value)))
         self.sky.on_update(lambda _: s.set_overlay_option("sky", bool(self.sky.value)))
-        for name in ("path", "track", "heights", "north", "air", "wind", "velocity", "thrust", "force", "axes"):
+        for name in ("path", "track", "heights", "north", "grid", "air", "wind", "velocity", "thrust", "force", "axes"):
             box = getattr(self, name)
             box.on_update(lambda _, n=name, b=box: s.set_option(n, bool(b.value)))
         self.scale.on_update(lambda _: s.set_option("display_scale", float(self.scale.value)))

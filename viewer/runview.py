@@ -26,6 +26,7 @@ class ViewOptions:
     track: bool = True
     heights: bool = True
     north: bool = True
+    grid: bool = True
     axes: bool = False
     air: bool = True
     wind: bool = True
@@ -52,6 +53,10 @@ class WorldView:
     def set_north_visible(self, on: bool) -> None:
         for h in self.north:
             h.visible = on
+
+    def apply(self, opt: ViewOptions) -> None:
+        self.set_north_visible(opt.north)
+        self.grid.visible = opt.grid
 
     def remove(self) -> None:
         self.grid.remove()

@@ -86,7 +86,7 @@ class Session:
                 for v in self.views:
                     v.remove()
                 self.world = WorldView(self.scene, ROOT, runs, self._grid_margin())
-                self.world.set_north_visible(self.options.north)
+                self.world.apply(self.options)
                 self.views = [RunView(self.scene, ROOT, r, self.app.geom) for r in runs]
                 for v in self.views:
                     v.apply(self.options, hidden=self.envelope.active)
@@ -157,7 +157,7 @@ class Session:
             if self.world is not None and not self.world.covers(self.app.runs):
                 self.world.remove()
                 self.world = WorldView(self.scene, ROOT, self.app.runs, self._grid_margin())
-                self.world.set_north_visible(self.options.north)
+                self.world.apply(self.options)
             self.panels.show_runs(self.app.runs_markdown(), len(self.app.runs))
 
     def _grid_margin(self) -> float | None:
@@ -323,7 +323,7 @@ class Session:
                 for v in self.views:
                     v.apply(self.options, hidden=self.envelope.active)
                 if self.world is not None:
-                    self.world.set_north_visible(self.options.north)
+                    self.world.apply(self.options)
                 if self.envelope.active:
                     self.envelope.vehicle.set_axes_visible(self.options.axes)
             self.show_time(self.playback.time, force=True)

@@ -353,7 +353,7 @@
       if (!hidden && this.tab === "flight") for (const card of this.cards) this.drawCursor(card, c.t);
       this.drawTimeline(c.t);
       const now = performance.now();
-      if (now - this.lastText > 100) { this.lastText = now; this.updateText(c); }
+      if (!c.playing || now - this.lastText > 200) { this.lastText = now; this.updateText(c); }  // 5 Hz while playing
     }
     drawCursor(card, t) {
       const r0 = T.data.runs[0];

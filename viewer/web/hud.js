@@ -234,7 +234,7 @@
       if (!this.visible || !T.data) return;
       const now = performance.now();
       const playing = T.last && T.last.playing;
-      if (playing && now - (this.lastDraw || 0) < 60) return;  // 15 Hz while playing
+      if (playing && now - (this.lastDraw || 0) < 95) return;  // 10 Hz while playing
       this.lastDraw = now;
       const run = T.data.runs[T.data.hud_run || 0] || T.data.runs[0];
       const st = T.flightState(run, t);
@@ -255,7 +255,7 @@
       setT(this.rowParts.alpha, "\u03b1 " + T.fmt(st.alpha, 1) + "\u00b0  ");
       setT(this.rowParts.beta, "\u03b2 " + T.fmt(st.beta, 1) + "\u00b0");
       if (a) this.updateSide(st);
-      if (now - this.lastTable > 200 || !playing) { this.lastTable = now; this.updateTable(t); }
+      if (now - this.lastTable > 250 || !playing) { this.lastTable = now; this.updateTable(t); }
     }
 
     updateSide(st) {
