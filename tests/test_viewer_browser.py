@@ -72,7 +72,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ViewerApp, 
         with browser_page(1280, 800) as page:
             page.goto(f"http://127.0.0.1:{port}")
             wait_live(server, page, timeout=40.0)
-            s = app.session()
+            app.session()
             page.wait_for_selector(f"{CHART} canvas", timeout=20000)
             yield app, page, d
     finally:

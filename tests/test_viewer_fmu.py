@@ -5,7 +5,6 @@ Separate module: playwright's sync API cannot nest inside the browser module's s
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
