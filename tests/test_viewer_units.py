@@ -293,3 +293,16 @@ def test_vehicle_is_placed_in_scene_units_and_scaled_part_by_part() -> None:
         assert np.allclose(handle.position, pos * SCENE_SCALE * 5.0) and np.isclose(handle.scale, SCENE_SCALE * 5.0)
     finally:
         server.stop()
+
+
+def test_cli_compares_several_runs_and_refuses_too_many(tmp_path: Path, good_csv: Path) -> None:
+    other = tmp_path / "other.csv"
+    write_csv(str(other), hover_to_cruise(duration=3.0, rate=20.0, cruise_speed=9.0))
+    out = tmp_path / "two.html"
+    r = run_cli(str(good_csv), str(other), "--export-html", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.stat().st_size > 100_000
+    r = run_cli(*[str(good_csv)] * 9, "--export-html", str(tmp_path / "nine.html"))
+    assert r.returncode == 2 and "at most 8" in r.stderr and not (tmp_path / "nine.html").exists()
+    r = run_cli(str(good_csv), str(tmp_path / "missing.csv"))
+    assert r.returncode == 2 and "missing.csv" in r.stderr and "does not exist" in r.stderr
