@@ -254,8 +254,9 @@ def test_ground_grid_is_a_few_lines_covering_the_track() -> None:
     assert w >= 215.0 + 2 * 0.4 * 393.0 - 10 and h >= 393.0 * 1.8 - 10
     cx, cy, w, h = ground_extent(pos, margin=5.0)
     seg, col, sp = grid_segments(cx, cy, w, h)
-    assert sp == 20.0 and seg.shape[1:] == (2, 3) and col.shape == (seg.shape[0], 2, 3)
-    assert seg.shape[0] <= 2 * 26 and np.all(seg[:, :, 2] == 0.0)
+    assert sp == 50.0 and seg.shape[1:] == (2, 3) and col.shape == (seg.shape[0], 2, 3)  # 410 m / 20 lines
+    assert seg.shape[0] <= 2 * 21 and np.all(seg[:, :, 2] == 0.0)
+    assert grid_segments(cx, cy, w, h, max_lines=25)[2] == 20.0
     seg_low, _, _ = grid_segments(cx, cy, w, h, z=-12.5)  # the grid sits at the ground height
     assert np.all(seg_low[:, :, 2] == -12.5)
     assert seg[:, :, 0].min() <= 0.0 <= 215.0 <= seg[:, :, 0].max()

@@ -19,12 +19,13 @@ from .signals import derived_columns
 
 FloatArray = npt.NDArray[np.float64]
 
-# (name, hex colour of plots and path, wing colour of the vehicle, opacity of the vehicle)
+# (name, hex colour of plots and path, wing colour of the vehicle, opacity of the vehicle).  Ghosts are
+# tinted, opaque: translucent double-sided meshes cost two passes each in software WebGL and look muddled
 RUN_STYLES: tuple[tuple[str, str, tuple[int, int, int], float], ...] = (
     ("primary", "#1f5fbf", (232, 232, 224), 1.0),
-    ("ghost blue", "#0a9396", (120, 200, 235), 0.6),
-    ("ghost amber", "#c77c02", (245, 190, 90), 0.6),
-    ("ghost violet", "#7b3fbf", (200, 160, 240), 0.6),
+    ("ghost teal", "#0a9396", (110, 205, 230), 1.0),
+    ("ghost amber", "#c77c02", (245, 190, 90), 1.0),
+    ("ghost violet", "#7b3fbf", (200, 160, 240), 1.0),
 )
 MAX_RUNS = 8
 

@@ -155,13 +155,14 @@ def ground_extent(pos_view: FloatArray, margin: float | None = None) -> tuple[fl
     return float(c[0]), float(c[1]), w, h
 
 
-def grid_segments(cx: float, cy: float, w: float, h: float, max_lines: int = 25,
+def grid_segments(cx: float, cy: float, w: float, h: float, max_lines: int = 20,
                   z: float = 0.0) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8], float]:
     """Line segments of a ground grid on the plane z covering the rectangle; returns (segments, colours, spacing).
 
     The spacing is the smallest of GRID_SPACINGS that needs at most ``max_lines`` lines along the
     longer side; every 5th line (a multiple of 5 spacings from the origin) is brighter.  Each line's
-    pixels cost frame time in software WebGL (a 400 m track, ground only: 65 lines 42 fps, 33 lines 56).
+    pixels cost frame time in software WebGL (a 400 m track, ground only: 65 lines 42 fps, 33 lines 56;
+    long thin lines towards the horizon cost most, SwiftShader sets up every scanline they cross).
     """
     big = max(w, h)
     sp = next((d for d in GRID_SPACINGS if big / d <= max_lines), GRID_SPACINGS[-1])

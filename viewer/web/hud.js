@@ -146,22 +146,30 @@
       S("rect", { x: -300, y: 0, width: 600, height: 600, fill: "#8a5a2b" }, this.ball);
       S("line", { x1: -300, y1: 0, x2: 300, y2: 0, stroke: "#fff", "stroke-width": 1.5 }, this.ball);
       this.ppd = 2.0;  // px per degree of pitch
+      let ladder = "";
       for (let p = -90; p <= 90; p += 10) {
         if (p === 0) continue;
         const y = -p * this.ppd, w = p % 30 === 0 ? 26 : 14;
-        S("line", { x1: -w, y1: y, x2: w, y2: y, stroke: "#fff", "stroke-width": 1 }, this.ball);
-        if (p % 30 === 0) {
+        ladder += "M" + (-w) + "," + y + "H" + w;
+      }
+      S("path", { d: ladder, stroke: "#fff", "stroke-width": 1, fill: "none" }, this.ball);
+      for (let p = -90; p <= 90; p += 30) {
+        if (p === 0) continue;
+        const y = -p * this.ppd, w = 26;
+        {
           S("text", { x: w + 3, y: y + 3, fill: "#fff", "font-size": 9, text: String(Math.abs(p)) }, this.ball);
           S("text", { x: -w - 3, y: y + 3, fill: "#fff", "font-size": 9, "text-anchor": "end", text: String(Math.abs(p)) }, this.ball);
         }
       }
       S("circle", { cx: 125, cy: 108, r: 70, fill: "none", stroke: "rgba(255,255,255,0.6)", "stroke-width": 1 }, g);
       // bank scale (fixed) and pointer (turns with the bank)
+      let bank = "";
       for (const b of [-60, -45, -30, -20, -10, 0, 10, 20, 30, 45, 60]) {
         const r0 = 70, r1 = b % 30 === 0 ? 61 : 65, a = (b - 90) / D;
-        S("line", { x1: 125 + r0 * Math.cos(a), y1: 108 + r0 * Math.sin(a), x2: 125 + r1 * Math.cos(a), y2: 108 + r1 * Math.sin(a),
-                    stroke: "#fff", "stroke-width": 1.2 }, g);
+        bank += "M" + (125 + r0 * Math.cos(a)).toFixed(1) + "," + (108 + r0 * Math.sin(a)).toFixed(1) +
+                "L" + (125 + r1 * Math.cos(a)).toFixed(1) + "," + (108 + r1 * Math.sin(a)).toFixed(1);
       }
+      S("path", { d: bank, stroke: "#fff", "stroke-width": 1.2, fill: "none" }, g);
       this.bankPtr = S("path", { d: "M125,40 l-5,9 h10 z", fill: "#ffd23f" }, g);
       // aircraft symbol
       S("path", { d: "M85,108 h26 l8,8 l6,-8 l6,8 l8,-8 h26", fill: "none", stroke: "#ffd23f", "stroke-width": 3,
@@ -171,10 +179,13 @@
       S("rect", { x: 55, y: 2, width: 140, height: 22, fill: "rgba(0,0,0,0.35)" }, g);
       this.tape = S("g", { "clip-path": "url(#tsv-hdg-clip)" }, g);
       this.tapeInner = S("g", {}, this.tape);
-      for (let h = -360; h <= 720; h += 10) {
+      // one path for every tick (fewer SVG elements to repaint), labels every 30 deg over -180..540
+      let ticks = "";
+      for (let h = -180; h <= 540; h += 10) ticks += "M" + (h * 1.6) + ",18V" + (h % 30 === 0 ? 11 : 15);
+      S("path", { d: ticks, stroke: "#fff", "stroke-width": 1, fill: "none" }, this.tapeInner);
+      for (let h = -180; h <= 540; h += 30) {
         const x = h * 1.6;
-        S("line", { x1: x, y1: 18, x2: x, y2: h % 30 === 0 ? 11 : 15, stroke: "#fff", "stroke-width": 1 }, this.tapeInner);
-        if (h % 30 === 0) {
+        {
           const hh = ((h % 360) + 360) % 360;
           const lab = { 0: "N", 90: "E", 180: "S", 270: "W" }[hh] || String(hh / 10).padStart(2, "0");
           S("text", { x: x, y: 10, fill: "#fff", "font-size": 9, "text-anchor": "middle", text: lab }, this.tapeInner);
