@@ -179,7 +179,7 @@ def element_costs(page: Any, s: Session, repeats: int, seconds: float) -> dict[s
 
 def main() -> int:
     quick = "--quick" in sys.argv
-    repeats, seconds = (1, 2.0) if quick else (2, 3.0)
+    repeats, seconds = (1, 2.0) if quick else (2, 2.5)  # python -m bench gives it 300 s (180 s with --quick)
     with tempfile.TemporaryDirectory() as d:
         csv = Path(d) / "flight60.csv"
         write_csv(str(csv), hover_to_cruise(duration=60.0, rate=100.0))

@@ -243,6 +243,8 @@ def test_hud_shows_the_values_of_the_current_sample(live: tuple[ViewerApp, Any, 
 
         wait_for(lambda: hud("airspeed") == f"{tr['airspeed'][i]:.1f}", what=f"the HUD airspeed at t = {t}")
         assert hud("height") == f"{app.ground_d - tr['pos_d'][i]:.1f}"
+        assert hud("ref_airspeed") == f"ref {tr['ref_airspeed'][i]:.1f}"  # setpoints beside the values
+        assert hud("ref_height") == f"ref {app.ground_d - tr['ref_pos_d'][i]:.1f}"
         assert float(hud("elev").split()[1].rstrip("\u00b0")) == pytest.approx(tr["pitch"][i] * DEG, abs=0.051)
         assert float(hud("alpha").split()[1].rstrip("\u00b0")) == pytest.approx(tr["alpha"][i] * DEG, abs=0.051)
         assert float(hud("beta").split()[1].rstrip("\u00b0")) == pytest.approx(tr["beta"][i] * DEG, abs=0.051)

@@ -207,6 +207,7 @@
       this.htText = box(200, 97, 46, "HEIGHT", "height", "m AGL");
       this.refAs = S("text", { x: 27, y: 146, fill: "#ff8de0", "font-size": 9, "text-anchor": "middle", "data-hud": "ref_airspeed", text: "" }, g);
       this.vsText = S("text", { x: 223, y: 146, fill: "#fff", "font-size": 9, "text-anchor": "middle", "data-hud": "vs", text: "" }, g);
+      this.refHt = S("text", { x: 223, y: 158, fill: "#ff8de0", "font-size": 9, "text-anchor": "middle", "data-hud": "ref_height", text: "" }, g);
       this.frameText = S("text", { x: 125, y: 194, fill: "#ffd23f", "font-size": 9, "text-anchor": "middle", "data-hud": "frame", text: "" }, g);
       this.row = S("text", { x: 125, y: 212, fill: "#fff", "font-size": 11, "text-anchor": "middle", text: "" }, g);
       this.rowParts = {};
@@ -262,6 +263,7 @@
       setT(this.asText, T.fmt(st.airspeed, 1));
       setT(this.htText, T.fmt(st.height, 1));
       setT(this.refAs, isFinite(st.refAirspeed) ? "ref " + T.fmt(st.refAirspeed, 1) : "");
+      setT(this.refHt, isFinite(st.refHeight) ? "ref " + T.fmt(st.refHeight, 1) : "");
       setT(this.vsText, isFinite(st.vs) ? (st.vs >= 0 ? "\u2191" : "\u2193") + T.fmt(Math.abs(st.vs), 1) + " m/s" : "");
       setT(this.rowParts.alpha, "\u03b1 " + T.fmt(st.alpha, 1) + "\u00b0  ");
       setT(this.rowParts.beta, "\u03b2 " + T.fmt(st.beta, 1) + "\u00b0");
