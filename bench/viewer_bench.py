@@ -5,7 +5,7 @@ Headless Debian chromium, SwiftShader (software WebGL), 1280x800.  A 60 s flight
 frame rate is three.js's own frame counter read through playwright (viser renders on demand: the
 requestAnimationFrame rate of an idle page is 60 Hz without drawing anything, so it is reported as
 ``raf`` only), the server's pose update rate from the tab's session.  Target: 30 fps at x1 with
-everything shown.
+the view a user gets (the defaults: everything but the ground track and the force arrow).
 
 Cost of each element: the same playback with everything shown and with that one element off,
 measured interleaved (A B A C A D ...), ``repeats`` times each; reported as the frame rate without
@@ -222,6 +222,7 @@ def main() -> int:
                 s.seek(WINDOW[0])
                 if not s.playback.playing:
                     s.toggle_play()
+                s.set_option("track", True)  # off by default; every element is shown for the comparisons
                 costs = element_costs(page, s, repeats, seconds)
                 # the second vehicle (and its path, track, height line, plots): one run vs two
                 one, two = [], []

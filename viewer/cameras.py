@@ -99,4 +99,4 @@ def follow(camera: FloatArray, look_at: FloatArray, position: FloatArray) -> tup
 
 
 def default_distance(size: float, display_scale: float) -> float:
-    return 3.4 * size * display_scale
+    return 2.6 * size * display_scale

@@ -23,7 +23,7 @@ class ViewOptions:
     """What a tab shows in the 3D view (the View folder)."""
 
     path: bool = True
-    track: bool = True
+    track: bool = False  # the path, the drop line and the Top camera show it; lines cost software renderers most
     heights: bool = True
     north: bool = True
     grid: bool = True

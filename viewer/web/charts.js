@@ -234,27 +234,45 @@
       ctx.setLineDash([]);
     }
 
-    /* The moving layer: cursor at x (null: none) and dots [{x, y, color, r, ring}]. */
+    /* The moving layer: cursor at x (null: none) and dots [{x, y, color, r, ring}].  DOM elements
+       moved by CSS transforms, not canvas pixels: following playback is compositing only, nothing
+       is re-rasterised (that is what a software renderer pays for). */
     drawTop(x, dots) {
-      const ctx = this.top.getContext("2d");
-      const dpr = window.devicePixelRatio || 1;
-      ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-      ctx.clearRect(0, 0, this.w, this.h);
-      const L = M.left, R = this.w - M.right, Tp = M.top, B = this.h - M.bottom;
-      if (x !== null && x !== undefined && isFinite(x)) {
-        const px = Math.round(this.xpix(x)) + 0.5;
-        if (px >= L && px <= R) {
-          ctx.strokeStyle = "#111"; ctx.lineWidth = 1.2;
-          ctx.beginPath(); ctx.moveTo(px, Tp); ctx.lineTo(px, B); ctx.stroke();
-        }
+      if (!this.cursorEl) {
+        this.cursorEl = T.el("div", { "class": "tsv-cursor" }, this.box);
+        this.dotEls = [];
       }
-      if (dots) for (const d of dots) {
-        if (!isFinite(d.x) || !isFinite(d.y)) continue;
-        const px = this.xpix(d.x), py = this.ypix(d.y);
-        if (px < L - 4 || px > R + 4 || py < Tp - 4 || py > B + 4) continue;
-        ctx.beginPath(); ctx.arc(px, py, d.r || 4, 0, 2 * Math.PI);
-        if (d.ring) { ctx.strokeStyle = d.color; ctx.lineWidth = 2; ctx.stroke(); }
-        else { ctx.fillStyle = d.color; ctx.fill(); ctx.strokeStyle = "#fff"; ctx.lineWidth = 1; ctx.stroke(); }
+      const L = M.left, R = this.w - M.right, Tp = M.top, B = this.h - M.bottom;
+      const c = this.cursorEl;
+      let px = NaN;
+      if (x !== null && x !== undefined && isFinite(x)) px = Math.round(this.xpix(x));
+      const show = isFinite(px) && px >= L && px <= R;
+      const ct = "translate(" + px + "px," + Tp + "px)";
+      if (show) {
+        if (c.style.display) c.style.display = "";
+        if (c.style.transform !== ct) c.style.transform = ct;
+        const hh = (B - Tp) + "px";
+        if (c.style.height !== hh) c.style.height = hh;
+      } else if (c.style.display !== "none") c.style.display = "none";
+      dots = dots || [];
+      while (this.dotEls.length < dots.length) this.dotEls.push(T.el("div", { "class": "tsv-dot" }, this.box));
+      for (let i = 0; i < this.dotEls.length; i++) {
+        const el = this.dotEls[i], d = dots[i];
+        const ok = d && isFinite(d.x) && isFinite(d.y);
+        const dx = ok ? this.xpix(d.x) : NaN, dy = ok ? this.ypix(d.y) : NaN;
+        if (!ok || dx < L - 4 || dx > R + 4 || dy < Tp - 4 || dy > B + 4) {
+          if (el.style.display !== "none") el.style.display = "none";
+          continue;
+        }
+        const r = d.r || 4;
+        const st = el.style;
+        if (st.display) st.display = "";
+        const size = 2 * r + "px";
+        if (st.width !== size) { st.width = size; st.height = size; }
+        const bg = d.ring ? "transparent" : d.color, bd = d.ring ? "2px solid " + d.color : "1px solid #fff";
+        if (el.dataset.c !== bg + bd) { st.background = bg; st.border = bd; el.dataset.c = bg + bd; }
+        const tr = "translate(" + (dx - r).toFixed(1) + "px," + (dy - r).toFixed(1) + "px)";
+        if (st.transform !== tr) st.transform = tr;
       }
     }
   }

@@ -178,13 +178,34 @@
     if (!T.root.isConnected) document.body.appendChild(T.root);
   }
 
+  /* The 3D area is the element viser gives its canvas (the part of the page left of the docked
+     control panel, above an exported file's playback bar).  The plots dock takes the bottom of it:
+     viser's canvas wrapper is shortened to what the dock leaves free (R3F resizes the drawing
+     buffer), so the 3D view is rendered, resolved and composited for the free part only.  If
+     that element cannot be found the dock lies over the canvas and sky.js frames the view above
+     it (camera view offset) and scissors the hidden part away. */
   T.area = { left: 0, top: 0, width: 0, height: 0 };
+  function wrapperOf(cv) {
+    // canvas <- R3F's div <- R3F's container <- viser's wrapper (relative, 100 %) <- the 3D area
+    const w = cv.parentElement && cv.parentElement.parentElement && cv.parentElement.parentElement.parentElement;
+    return w && w.parentElement && w.style && w.style.position === "relative" ? w : null;
+  }
+  T.shrunk = false;
+  function applyShrink(cv, area) {
+    const w = wrapperOf(cv);
+    const D = T.dock ? T.dock.occludedHeight() : 0;
+    if (!w) { T.shrunk = false; return; }
+    const h = D > 0 ? Math.max(40, Math.round(area.height - D)) + "px" : "100%";
+    if (w.style.height !== h) { w.style.height = h; T.emit("resized", h); }
+    T.shrunk = true;
+  }
   function updateLayout() {
     ensureRoot();
     const m = window.__viserMutable;
     const cv = m && m.canvas;
     if (!cv || !cv.isConnected) return;
-    const r = cv.getBoundingClientRect();
+    const w = wrapperOf(cv);
+    const r = (w ? w.parentElement : cv).getBoundingClientRect();
     const a = T.area;
     if (r.left !== a.left || r.top !== a.top || r.width !== a.width || r.height !== a.height) {
       T.area = { left: r.left, top: r.top, width: r.width, height: r.height };
@@ -192,10 +213,13 @@
       s.left = r.left + "px"; s.top = r.top + "px"; s.width = r.width + "px"; s.height = r.height + "px";
       T.emit("layout", T.area);
     }
+    applyShrink(cv, T.area);
   }
-  /* Height (px) of the bottom of the 3D area hidden by the plots dock: the 3D view is framed in
-     the rest (sky.js shifts the camera projection by half of it). */
+  T.updateLayout = updateLayout;
+  /* Height (px) of the bottom of the 3D area the plots dock takes. */
   T.occluded = function () { return T.dock ? T.dock.occludedHeight() : 0; };
+  /* Height (px) of the canvas hidden under the dock: 0 once the canvas is shortened. */
+  T.canvasHidden = function () { return T.shrunk ? 0 : T.occluded(); };
 
   let lastLayoutCheck = 0, lastTimeEmit = 0;
   function frame(now) {

@@ -71,6 +71,7 @@
       this.maxBtn.textContent = m === "maximized" ? "\u2750" : "\u25a1";
       this.colBtn.textContent = m === "collapsed" ? "\u25b4" : "\u2013";
       this.layout();
+      T.updateLayout();
       T.emit("occluded", this.occludedHeight());
       if (window.__viserMutable) window.__viserMutable.requestRender();
     }
@@ -99,6 +100,7 @@
         self.frac = Math.min(0.85, Math.max(0.15, f0 + (y0 - e.clientY) / T.area.height));
         if (self.mode !== "normal") self.mode = "normal";
         self.layout();
+        T.updateLayout();
         T.emit("occluded", self.occludedHeight());
         if (window.__viserMutable) window.__viserMutable.requestRender();
       });
@@ -313,37 +315,45 @@
       const w = Math.max(10, Math.floor(r.width)), rows = d.runs.filter(function (x) { return x.phases.length; }).length || 1;
       const h = Math.max(16, rows * 14 + 4);
       const dpr = window.devicePixelRatio || 1;
-      if (tl.width !== Math.round(w * dpr) || tl.height !== Math.round(h * dpr)) {
-        tl.width = Math.round(w * dpr); tl.height = Math.round(h * dpr); tl.style.height = h + "px";
-      }
-      const ctx = tl.getContext("2d");
-      ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-      ctx.clearRect(0, 0, w, h);
       const M = T.chartMargins;
       const [x0, x1] = this.xr || [d.t0, d.t1];
       const px = function (x) { return M.left + (x - x0) / (x1 - x0) * (w - M.left - M.right); };
-      ctx.font = "10px sans-serif"; ctx.textBaseline = "middle";
-      let row = 0;
-      for (const run of d.runs) {
-        if (!run.phases.length && !(row === 0 && run === d.runs[d.runs.length - 1])) continue;
-        const y = 2 + row * 14;
-        ctx.fillStyle = "#f1f3f5"; ctx.fillRect(M.left, y, w - M.left - M.right, 12);
-        for (const p of run.phases) {
-          const a = Math.max(M.left, px(p[0])), b = Math.min(w - M.right, px(p[1]));
-          if (b <= a) continue;
-          ctx.fillStyle = d.phase_colors[p[2]] || "#ddd";
-          ctx.fillRect(a, y, b - a, 12);
-          ctx.fillStyle = "#333"; ctx.textAlign = "left";
-          if (b - a > ctx.measureText(p[3]).width + 6) ctx.fillText(p[3], a + 3, y + 6.5);
+      const key = [w, h, x0, x1, d.t1, d.runs.length, d.runs.map(function (x) { return x.phases.length; }).join()].join();
+      if (key !== this.tlKey) {  // the phases: drawn again only when they or the size change
+        this.tlKey = key;
+        tl.width = Math.round(w * dpr); tl.height = Math.round(h * dpr); tl.style.height = h + "px";
+        const ctx = tl.getContext("2d");
+        ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+        ctx.clearRect(0, 0, w, h);
+        ctx.font = "10px sans-serif"; ctx.textBaseline = "middle";
+        let row = 0;
+        for (const run of d.runs) {
+          if (!run.phases.length && !(row === 0 && run === d.runs[d.runs.length - 1])) continue;
+          const y = 2 + row * 14;
+          ctx.fillStyle = "#f1f3f5"; ctx.fillRect(M.left, y, w - M.left - M.right, 12);
+          for (const p of run.phases) {
+            const a = Math.max(M.left, px(p[0])), b = Math.min(w - M.right, px(p[1]));
+            if (b <= a) continue;
+            ctx.fillStyle = d.phase_colors[p[2]] || "#ddd";
+            ctx.fillRect(a, y, b - a, 12);
+            ctx.fillStyle = "#333"; ctx.textAlign = "left";
+            if (b - a > ctx.measureText(p[3]).width + 6) ctx.fillText(p[3], a + 3, y + 6.5);
+          }
+          ctx.fillStyle = run.color; ctx.fillRect(M.left - 8, y + 2, 5, 8);
+          row++;
         }
-        ctx.fillStyle = run.color; ctx.fillRect(M.left - 8, y + 2, 5, 8);
-        row++;
       }
+      if (!this.tlCursor) {
+        this.tlCursor = T.el("div", { "class": "tsv-cursor tsv-tl-cursor" }, this.el);
+      }
+      const c = this.tlCursor;
       if (t !== undefined && isFinite(t)) {
-        const x = Math.round(px(t)) + 0.5;
-        ctx.strokeStyle = "#111"; ctx.lineWidth = 1.5;
-        ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, h); ctx.stroke();
-      }
+        const tr = "translate(" + Math.round(px(t)) + "px," + (tl.offsetTop) + "px)";
+        if (c.style.transform !== tr) c.style.transform = tr;
+        const hh = h + "px";
+        if (c.style.height !== hh) c.style.height = hh;
+        if (c.style.display) c.style.display = "";
+      } else if (c.style.display !== "none") c.style.display = "none";
     }
 
     /* --- per frame -------------------------------------------------------------------------- */

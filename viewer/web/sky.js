@@ -8,9 +8,10 @@
  * picture, and it costs no WebGL pixel (a full-screen sky pass would halve the frame rate of a
  * software renderer).
  *
- * The same hook shifts the camera's principal point up by half the height the plots dock hides
- * (camera.setViewOffset, scale unchanged): the look-at point -- the followed vehicle -- sits at
- * the centre of the free part of the 3D view.
+ * The canvas normally ends above the plots dock (core.js); where it cannot be shortened the dock
+ * lies over it and the same hook shifts the camera's principal point up by half the height the
+ * dock hides (camera.setViewOffset, scale unchanged) and scissors that part away: either way the
+ * look-at point -- the followed vehicle -- sits at the centre of the free part of the 3D view.
  */
 (function (T) {
   "use strict";
@@ -115,7 +116,7 @@
   }
 
   function frameView(renderer, cam, W, H) {
-    const D = Math.min(T.occluded(), H - 40);
+    const D = Math.min(T.canvasHidden(), H - 40);
     if (D <= 0) {
       if (cam.view && cam.view.enabled) cam.clearViewOffset();
       if (renderer.getScissorTest()) renderer.setScissorTest(false);
