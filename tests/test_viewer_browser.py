@@ -509,5 +509,14 @@ def test_export_writes_html_with_plots_hud_and_cursor_offline(live: tuple[Viewer
         assert offline.locator('[data-hud="airspeed"]').text_content() not in ("", "n/a")
         assert offline.locator("#tsv-readouts td").count() > 10
         offline.screenshot(path=str(artifacts_dir / "viewer_offline_export.png"))
+        # offline, a click on a chart seeks the recording (through viser's playback bar) and pauses it
+        box = offline.locator(f"{CHART} .tsv-chart-top").first.bounding_box()
+        assert box is not None
+        t_click = offline.evaluate(f"() => window.__tsv.dock.cards[0].chart.xval({0.3 * box['width']})")
+        offline.mouse.click(box["x"] + 0.3 * box["width"], box["y"] + 0.5 * box["height"])
+        wait_for(lambda: abs(offline.evaluate("() => window.__tsv.clock().t") - t_click) < 0.04,  # one recorded frame (30 fps)
+                 what="the offline click to seek the recording")
+        time.sleep(0.5)
+        assert abs(offline.evaluate("() => window.__tsv.clock().t") - t_click) < 0.04, "the recording did not pause"
     finally:
         offline.close()

@@ -151,6 +151,23 @@
                                          updates: { value: seq + "|" + text } });
     return true;
   };
+  /* An exported file has no server: seek through viser's own playback bar (its time field; the
+     recording's time is the flight's time minus t0), which pauses the recording there. */
+  function playbackInput() {
+    return Array.prototype.find.call(document.querySelectorAll('input[inputmode="decimal"]'),
+                                     function (e) { return !e.closest("#tsv-root"); }) || null;
+  }
+  let lastFileSeek = 0;
+  function fileSeek(t, final) {
+    const inp = playbackInput();
+    const now = performance.now();
+    if (!inp || (!final && now - lastFileSeek < 200)) return false;  // going back replays the recording
+    lastFileSeek = now;
+    const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
+    setter.call(inp, (t - T.data.t0).toFixed(3));
+    inp.dispatchEvent(new Event("input", { bubbles: true }));
+    return true;
+  }
   /* Seek from a chart or the timeline: show the cursor there at once, tell the server. */
   let lastSeekSent = 0, pendingSeek = null;
   T.seek = function (t, final) {
@@ -158,10 +175,18 @@
     t = Math.min(Math.max(t, T.data.t0), T.data.t1);
     T.localT = t;
     T.localSince = performance.now();
+    if (!T.canCommand()) { fileSeek(t, final); return; }
     const now = performance.now();
     if (final || now - lastSeekSent > 50) { lastSeekSent = now; pendingSeek = null; T.cmd("seek " + t); }
     else pendingSeek = t;
   };
+  /* The time of the sample n samples away from t in the primary run (keyboard stepping offline). */
+  function sampleStep(t, n) {
+    const ts = T.data.runs[0].t;
+    let i = T.bracket(T.data.runs[0], t)[0];
+    if (n < 0 && ts[i] < t - 1e-9) i += 1;
+    return ts[Math.max(0, Math.min(ts.length - 1, i + n))];
+  }
 
   /* --- layout: the overlay covers viser's 3D canvas ---------------------------------------- */
 
@@ -271,7 +296,17 @@
       case "p": case "P": if (T.dock) T.dock.toggle(); e.preventDefault(); return;
       default: return;
     }
-    if (!live) return;  // an exported file: viser's own playback bar (Space) is in charge
+    if (!live) {  // an exported file: Space is viser's playback bar's; seeking keys go through it
+      const t = T.last ? T.last.t : T.data.t0;
+      const to = cmd === "step 1" ? sampleStep(t, 1) : cmd === "step -1" ? sampleStep(t, -1)
+        : cmd === "stepsec 1" ? t + 1 : cmd === "stepsec -1" ? t - 1
+        : cmd.slice(0, 5) === "seek " ? parseFloat(cmd.slice(5)) : null;
+      if (to === null) return;
+      T.seek(to, true);
+      e.preventDefault();
+      e.stopPropagation();
+      return;
+    }
     T.cmd(cmd);
     // arrows would also turn viser's keyboard camera: this handler runs first (capture phase)
     e.preventDefault();
