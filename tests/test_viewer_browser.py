@@ -505,7 +505,7 @@ def test_export_writes_html_with_plots_hud_and_cursor_offline(live: tuple[Viewer
         img = element_image(offline.locator(CHART).first)
         for c in dict.fromkeys(cols[0]):
             assert colour_pixels(img, c, 45) > 40, f"the exported chart has no curve pixels in {c}"
-        assert offline.evaluate("() => window.__tsv.last.t") > t_a, "the exported plots' cursor does not move"
+        assert offline.evaluate("() => window.__tsv.last.t") != t_a, "the exported plots' cursor does not move"  # (it loops)
         assert offline.locator('[data-hud="airspeed"]').text_content() not in ("", "n/a")
         assert offline.locator("#tsv-readouts td").count() > 10
         offline.screenshot(path=str(artifacts_dir / "viewer_offline_export.png"))

@@ -96,10 +96,17 @@ class ViewerApp:
                          + (f" ({', '.join(extra)})" if extra else "") + f".{note}")
         return "  \n".join(lines)
 
+    def live_running(self) -> bool:
+        return self.live is not None and not self.live.done
+
     def on_upload(self, event: viser.GuiEvent, replace: bool) -> None:
         f = event.target.value
         name = f.name or "upload"
         s = self.sessions.get(event.client.client_id) if event.client is not None else None
+        if self.live_running():
+            self.error(event.client, "Trajectory not loaded", "a live flight is being simulated: load or add "
+                       "files once it is complete")
+            return
         try:
             traj = parse_trajectory(f.content, name)
             runs = RunSet([traj], self.ground_d) if replace else self.runs.with_added(traj)
@@ -117,6 +124,9 @@ class ViewerApp:
         self.notify(event.client, f"Trajectory {verb.lower()}", f"{traj.name}: {traj.n} samples")
 
     def remove_last_run(self, client: viser.ClientHandle | None) -> None:
+        if self.live_running():
+            self.error(client, "Run not removed", "a live flight is being simulated")
+            return
         try:
             runs = self.runs.without(len(self.runs) - 1)
         except RunsError as e:
