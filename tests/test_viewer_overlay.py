@@ -236,3 +236,36 @@ def test_trajectory_from_array_checks_like_a_file() -> None:
         trajectory_from_array(bad, "rows")
     with pytest.raises(LoadError, match="structured"):
         trajectory_from_array(np.zeros(3), "rows")
+
+
+def _normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    return np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+
+
+def test_meshes_face_outwards_so_back_faces_can_be_culled() -> None:
+    """The vehicle is drawn front faces only (half the triangles rasterised): every face of a closed
+    part must be counter-clockwise seen from outside."""
+    (uv, uf), (lv, lf) = meshes.wing_panel(0.21, 0.0315, -0.21, 0.21, 0.0, 0.67)
+    n_up = _normals(uv, uf[: 2 * 15])  # the upper skin's strip (the caps follow)
+    assert np.all(n_up[:, 2] < 0)  # towards -b3: up in cruise
+    assert np.all(_normals(lv, lf)[:, 2] > 0)  # the belly faces +b3
+    caps = _normals(uv, uf[2 * 15:])
+    ends = caps[np.abs(caps[:, 1]) > 1e-12]
+    centre_y = uv[uf[2 * 15:][np.abs(caps[:, 1]) > 1e-12]].mean(axis=1)[:, 1]
+    assert np.all(np.sign(ends[:, 1]) == np.sign(centre_y))  # span-end caps face outwards
+    nv, nf = meshes.nacelle(-0.1, 0.0, 0.01)
+    c = nv[nf].mean(axis=1)
+    n = _normals(nv, nf)
+    radial = c.copy()
+    radial[:, 0] = 0.0
+    cap = np.abs(n[:, 0]) > 0.99 * np.linalg.norm(n, axis=1)
+    assert np.all(np.einsum("ij,ij->i", n[~cap], radial[~cap]) > 0)  # sides: outwards
+    assert np.all(np.sign(n[cap, 0]) == np.sign(c[cap, 0] + 0.05))  # rear cap backwards, front cap forwards
+    from viewer.cli import load_geometry
+    from viewer.vehicle import nose_mesh
+
+    ov, of = nose_mesh(load_geometry(None))
+    assert np.all(np.einsum("ij,ij->i", _normals(ov, of), ov[of].mean(axis=1) - ov.mean(axis=0)) > 0)
+    sv, sf = meshes.spinner(0.01, 0.02)
+    cs = sv[sf].mean(axis=1)
+    assert np.all(np.einsum("ij,ij->i", _normals(sv, sf), cs - np.array([0.007, 0.0, 0.0])) > 0)

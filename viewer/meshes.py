@@ -66,8 +66,8 @@ def wing_panel(chord: float, x_le: float, y0: float, y1: float, f0: float = 0.0,
         f = []
         for i in range(n - 1):
             a, b, c, d = i, i + 1, n + i, n + i + 1
-            # outward normals: up for the upper skin (-b3), down for the lower one
-            f += [[a, c, b], [b, c, d]] if up else [[a, b, c], [b, d, c]]
+            # counter-clockwise seen from outside: from above (-b3) for the upper skin, from below for the lower
+            f += [[a, b, c], [b, d, c]] if up else [[a, c, b], [b, c, d]]
         return v, np.array(f, dtype=np.int32)
 
     up_v, up_f = skin(zu, True)
@@ -111,12 +111,12 @@ def nacelle(x0: float, x1: float, radius: float, sides: int = 10) -> Mesh:
         for i in range(sides):
             a0, a1 = j * sides + i, j * sides + (i + 1) % sides
             b0, b1 = a0 + sides, a1 + sides
-            f += [[a0, b0, a1], [a1, b0, b1]]
+            f += [[a0, a1, b0], [a1, b1, b0]]  # counter-clockwise seen from outside
     rear, front = len(v) - 2, len(v) - 1
     last = (len(rings) - 1) * sides
     for i in range(sides):
-        f.append([rear, i, (i + 1) % sides])
-        f.append([front, last + (i + 1) % sides, last + i])
+        f.append([rear, (i + 1) % sides, i])
+        f.append([front, last + i, last + (i + 1) % sides])
     return v, np.array(f, dtype=np.int32)
 
 

@@ -165,7 +165,7 @@ class VehicleModel:
         k = self.unit
         c, b, R = geom.chord, geom.span, geom.prop_radius
         op = self.style.opacity
-        mat = dict(NO_SHADOW, flat_shading=True, side="double", opacity=op)
+        mat = dict(NO_SHADOW, flat_shading=True, side="front", opacity=op)
         self.frame = scene.add_frame(root, show_axes=False)
 
         def part(handle, pos=(0.0, 0.0, 0.0)):  # type: ignore[no-untyped-def]
@@ -211,10 +211,10 @@ class VehicleModel:
             rotor = part(scene.add_frame(f"{mount}/rotor", show_axes=False))
             tv, tf = meshes.propeller(R, hand)
             tip = np.all((np.abs(tv[:, 1]) > 0.8 * R)[tf], axis=1)  # blade tips in the side's colour: the spin shows
-            mesh(f"{mount}/rotor/blades", (tv, tf[~tip]), PROP_COLOR)
-            mesh(f"{mount}/rotor/tips", (tv, tf[tip]), col)
+            mesh(f"{mount}/rotor/blades", (tv, tf[~tip]), PROP_COLOR, side="double")
+            mesh(f"{mount}/rotor/tips", (tv, tf[tip]), col, side="double")
             mesh(f"{mount}/spinner", meshes.spinner(0.05 * c, 0.09 * c), (200, 200, 200))
-            disc = mesh(f"{mount}/disc", (dv, df), col, opacity=0.22, visible=False)
+            disc = mesh(f"{mount}/disc", (dv, df), col, opacity=0.22, visible=False, side="double")
             self.props.append(rotor)
             self.discs.append(disc)
         sz = geom.size
