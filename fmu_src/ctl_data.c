@@ -88,6 +88,16 @@ static const Block *find(Block *blocks, int n, const char *name) {
     return NULL;
 }
 
+/* An optional text block: 0 if absent or a text (marked used), else 1 with a message. */
+static int optional_text(Block *blocks, int n, const char *name, char *msg, size_t len) {
+    const Block *b = find(blocks, n, name);
+    if (b && b->kind != 's') {
+        snprintf(msg, len, "'%s' must be a text", name);
+        return 1;
+    }
+    return 0;
+}
+
 /* The table `name` with the given shape (cols; rows if rows > 0, else at least min_rows), decoded into
  * values[*at..]; NULL with a message otherwise. */
 static const double *table(Block *blocks, int n, const char *name, uint32_t rows, uint32_t min_rows, uint32_t cols,
@@ -311,25 +321,14 @@ int ctl_data_parse(const unsigned char *buf, size_t size, CtlData *out, CtlAlloc
                 goto bad;
             }
         }
-        snprintf(name, sizeof name, "profile.%d.plant", k + 1);   /* for the system files (Python): not read here */
-        const Block *plb = find(blocks, n, name);
-        if (plb && plb->kind != 's') {
-            snprintf(msg, len, "'%s' must be a text", name);
-            goto bad;
-        }
+        /* the profile's name and plant settings are for people and the system files (Python): checked, not read */
+        snprintf(name, sizeof name, "profile.%d.plant", k + 1);
+        if (optional_text(blocks, n, name, msg, len)) goto bad;
         snprintf(name, sizeof name, "profile.%d.name", k + 1);
-        const Block *nb = find(blocks, n, name);
-        if (nb && nb->kind == 's') {
-            const size_t l = nb->rows < CTL_NAME_LEN - 1 ? nb->rows : CTL_NAME_LEN - 1;
-            memcpy(p->name, nb->payload, l);
-            p->name[l] = '\0';
-            for (size_t i = 0; i < l; i++)
-                if ((unsigned char)p->name[i] < 32 || (unsigned char)p->name[i] > 126) p->name[i] = '?';
-        }
+        if (optional_text(blocks, n, name, msg, len)) goto bad;
         out->n_profiles = k + 1;
     }
-    find(blocks, n, "plant_guid");
-    find(blocks, n, "description");
+    if (optional_text(blocks, n, "plant_guid", msg, len) || optional_text(blocks, n, "description", msg, len)) goto bad;
     for (int i = 0; i < n; i++)
         if (!blocks[i].used) {
             snprintf(msg, len, "unknown block '%s' (a profile must be numbered 1, 2, ... without gaps)", blocks[i].name);

@@ -17,7 +17,6 @@
 #define CTL_DATA_MAX_BYTES (64u * 1024u * 1024u)
 #define CTL_MAX_PROFILES 64
 #define CTL_PROFILE_COLS 15   /* t, pos_n/e/d, vel_n/e/d, acc_n/e/d, yaw, yaw_rate, vane_offset, cut, phase */
-#define CTL_NAME_LEN 48
 
 enum { PR_T = 0, PR_POS = 1, PR_VEL = 4, PR_ACC = 7, PR_YAW = 10, PR_YAW_RATE = 11, PR_VANE = 12, PR_CUT = 13,
        PR_PHASE = 14 };
@@ -25,7 +24,6 @@ enum { PR_T = 0, PR_POS = 1, PR_VEL = 4, PR_ACC = 7, PR_YAW = 10, PR_YAW_RATE = 
 typedef struct {
     const double *rows;        /* n x CTL_PROFILE_COLS, t strictly increasing */
     int n;
-    char name[CTL_NAME_LEN];
 } CtlProfile;
 
 typedef struct {

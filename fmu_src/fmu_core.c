@@ -498,7 +498,18 @@ FmuStatus fmu_set_state(FmuInstance *c, const char *fn, const void *state) {
                 c->is_me ? "Model Exchange" : "Co-Simulation");
         return FMU_ERROR;
     }
+    /* A state of another instance may hold parameters that this one's data refuses (the controller:
+     * a profile its data file does not have): the same check as at ExitInitializationMode, or the
+     * instance stays as it was. */
+    SavedState old;
+    save_to(c, &old);
     restore_from(c, s);
+    char msg[512];
+    if ((c->state & (ST_INITIALIZED | ST_TERMINATED)) && FMU_MODEL.check(c, msg, sizeof msg) != 0) {
+        restore_from(c, &old);
+        FMU_ERR(c, "%s: the state is refused: %s", fn, msg);
+        return FMU_ERROR;
+    }
     return FMU_OK;
 }
 

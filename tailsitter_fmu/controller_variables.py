@@ -11,6 +11,7 @@ the C header of this FMU from this table, as it does for the plant from ``variab
 
 from __future__ import annotations
 
+from .flight.phases import PHASES
 from .variables import UNITS, Variable, VarType
 
 MODEL_NAME = "TailSitterController"
@@ -93,8 +94,9 @@ _add("trim_residual", "output", "Residual of the force-trim Newton solve (dimens
 # Parameters and integer outputs ----------------------------------------------------------------------
 _add("profile", "parameter", "Reference: 0 = the cmd_* inputs, k >= 1 = the k-th built-in profile of "
      "resources/controller.dat", vtype="Integer", start=1, vmin=0, group="parameter")
-_add("phase", "output", "Flight phase code of the profile (flight/phases.py: 0 hover, 1 transition, 2 cruise, "
-     "3 back-transition, 4 turn, 5 deadstick); -1 with profile = 0", vtype="Integer", group="setpoint")
+_add("phase", "output", "Flight phase code of the profile (flight/phases.py: "
+     + ", ".join(f"{code} {name}" for code, name in PHASES.items()) + "); -1 with profile = 0",
+     vtype="Integer", group="setpoint")
 _add("active", "output", "1 while the law flies, 0 while the profile has the propellers cut (outputs 0)",
      vtype="Integer", group="setpoint")
 

@@ -303,3 +303,35 @@ def test_libcosim_flies_the_mission_from_a_system_file_of_profile_5(fmu_path: Pa
     assert dist.max() < 0.5
     assert np.hypot(r["pos_n"][-1], r["pos_e"][-1]) < 0.05 and r["pos_d"][-1] == pytest.approx(ref["pos_d"][0], abs=1e-3)
     assert np.abs(r["vel_d"][-100:]).max() < 1e-3   # standing on the pad
+
+
+@pytest.mark.parametrize("profile, error, message", [
+    (0, ValueError, "profile 0 is not one of 1 .. 5"), (6, ValueError, "profile 6 is not one of 1 .. 5"),
+    (1.5, TypeError, "profile = 1.5 must be an integer"), (True, TypeError, "profile = True must be an integer"),
+    ("2", TypeError, "profile = '2' must be an integer"),
+])
+def test_system_files_refuse_a_bad_profile_and_write_nothing(profile, error, message: str, fmu_path: Path,
+                                                               controller_path: Path, tmp_path: Path) -> None:
+    from tailsitter_fmu.systems import write_osp, write_ssp
+
+    for write, name in ((write_ssp, "x.ssp"), (write_osp, "x.xml")):
+        with pytest.raises(error, match=message):
+            write(tmp_path / name, fmu_path, controller_path, profile=profile)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_system_files_need_both_fmus_and_keep_the_mode_of_the_file_they_replace(fmu_path: Path, controller_path: Path,
+                                                                                 tmp_path: Path) -> None:
+    from tailsitter_fmu.systems import write_osp, write_ssp
+
+    with pytest.raises(FileNotFoundError, match="no-such.fmu: no such FMU"):
+        write_osp(tmp_path / "x.xml", tmp_path / "no-such.fmu", controller_path)
+    with pytest.raises(OSError, match="does not exist"):
+        write_ssp(tmp_path / "missing" / "x.ssp", fmu_path, controller_path)
+    assert list(tmp_path.iterdir()) == []
+    out = tmp_path / "x.ssp"
+    out.write_bytes(b"old")
+    out.chmod(0o640)
+    write_ssp(out, fmu_path, controller_path, profile=np.int64(2))
+    assert zipfile.is_zipfile(out) and (out.stat().st_mode & 0o777) == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["x.ssp"]   # no temporary file left

@@ -175,6 +175,53 @@ BAD = {
 }
 
 
+BAD.update({
+    "a name stored as a table": (lambda d: pack([(b"d", n, 1, 1, struct.pack("<d", 1.0)) if n == "profile.2.name"
+                                                else (k, n, r, c, p) for k, n, r, c, p in blocks(d)]),
+                                 "'profile.2.name' must be a text"),
+    "the description stored as a table": (lambda d: pack([(b"d", n, 1, 1, struct.pack("<d", 1.0)) if n == "description"
+                                                         else (k, n, r, c, p) for k, n, r, c, p in blocks(d)]),
+                                          "'description' must be a text"),
+})
+
+# what the Python reader (controller_export.read, behind write_fmu and the system files) says for each
+PY_MESSAGES = {
+    "missing": None, "empty": "bad magic or truncated", "truncated": "checksum mismatch",
+    "one bit flipped": "checksum mismatch", "not a data file": "bad magic", "another version": "format version 1",
+    "NaN in the gains": "table 'gains': row 4, column 8 is not finite", "inf in a profile": "table 'profile.2': row 11",
+    "wrong shape": "table 'trim' is", "airspeeds not increasing": "table 'gains': the first column must increase",
+    "heading-law hysteresis": None, "a vehicle the FMU refuses": None,   # the FMU's rules: fmi2Instantiate
+    "cut not 0 or 1": "table 'profile.1': cut must be 0 or 1", "vehicle table of another version": "'vehicle.names' does not list mass",
+    "unknown block": "unknown block 'extra'", "a profile missing": "'profile.3' without the profiles before it",
+    "plant settings not a text": "'profile.5.plant' must be a text", "a name stored as a table": "'profile.2.name' must be a text",
+    "the description stored as a table": "'description' must be a text",
+}
+
+
+assert set(PY_MESSAGES) == set(BAD)
+
+
+@pytest.mark.parametrize("case", [c for c, m in PY_MESSAGES.items() if m is not None])
+def test_the_python_reader_refuses_what_the_fmu_refuses(case: str, data: bytes, tmp_path: Path) -> None:
+    blob = BAD[case][0](data)
+    with pytest.raises(X.ControllerDataError) as e:
+        X.read(blob)
+    assert PY_MESSAGES[case] in str(e.value)
+    ctl_fmu = tmp_path / "base.fmu"
+    out = tmp_path / "out.fmu"
+    with pytest.raises(X.ControllerDataError):   # write_fmu never packages it
+        X.write_fmu(ctl_fmu, blob, out)
+    assert not out.exists()
+
+
+def test_the_python_reader_reads_what_it_writes(data: bytes) -> None:
+    d = X.read(data)
+    assert len(d.profiles) == 5 and d.profiles[4].plant == {"actuator_dynamics": 1, "ground_contact": 1}
+    with pytest.raises(X.ControllerDataError, match="bytes after the last block"):
+        body = data[:-4] + b"\0\0"
+        X.read(body + struct.pack("<I", zlib.crc32(body)))
+
+
 @pytest.mark.parametrize("case", list(BAD))
 def test_a_bad_data_file_is_refused_naming_the_file_and_the_problem(case: str, ctl, data: bytes, tmp_path: Path) -> None:
     make, expected = BAD[case]
@@ -268,6 +315,36 @@ def test_a_serialized_state_continues_bitwise_in_another_instance(ctl, data: byt
     np.testing.assert_array_equal(rest_a, rest_b)
 
 
+def test_a_state_with_a_profile_the_data_file_lacks_is_refused(ctl, data: bytes, tmp_path: Path, transition) -> None:
+    """The GUID is the same for every design (controller --out rewrites only the data file), so a state
+    can travel to an instance with another file: its parameters get the ExitInitializationMode check."""
+    r = transition.result
+    one = pack([b for b in blocks(data) if not (b[1].startswith("profile.") and b[1].split(".")[1] != "1")])
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a = instantiate(ctl, tmp_path / "a", data, {"profile": 5})
+    b = instantiate(ctl, tmp_path / "b", one)
+    try:
+        drive(a, r, 0.01, stop=300)
+        blob = a.slave.serializeFMUstate(a.slave.getFMUstate())
+        before = drive(b, r, 0.01, stop=10)
+        with pytest.raises(Exception):
+            b.slave.setFMUstate(b.slave.deSerializeFMUstate(blob))
+        assert any("the state is refused: parameter profile = 5 must be 0 (the cmd_* inputs) or 1 .. 1" in m
+                   for _, _, m in b.log), b.log[-3:]
+        assert b.slave.getInteger([ctl.vr["profile"]]) == [1] and b.slave.getInteger([ctl.vr["phase"]]) == [0]
+        after = drive(b, r, 0.01, start=10, stop=20)   # it flies on from where it was
+    finally:
+        a.close()
+        b.close()
+    (tmp_path / "c").mkdir()
+    fresh = instantiate(ctl, tmp_path / "c", one)
+    try:
+        np.testing.assert_array_equal(np.vstack([before, after]), drive(fresh, r, 0.01, stop=20))
+    finally:
+        fresh.close()
+
+
 # --- the controller command ----------------------------------------------------------------------------------
 
 def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -300,10 +377,17 @@ def test_the_controller_command_redesigns_without_a_compiler(fmu_path: Path, ctl
     (["--set", "mass=-1"], "mass"),
     (["--scenario", "no-such-scenario"], "no-such-scenario"),
     (["--base", "nothing.fmu"], "does not exist"),
+    (["--set", "pitch0=0.3"], "pitch0: initial-state parameters do not change the controller"),
+    (["--scenario", "hover"] * 65, "65 scenarios: a controller data file holds at most 64 profiles"),
+    (["--fmu", "FMI3"], "is an FMI 3.0 FMU: the design linearises the FMI 2.0"),
+    (["--fmu", "vehicle.toml"], "not a readable FMU"),
 ])
-def test_bad_controller_command_input_writes_nothing(args, message: str, fmu_path: Path, tmp_path: Path) -> None:
+def test_bad_controller_command_input_writes_nothing(args, message: str, fmu_path: Path, fmu3_path: Path,
+                                                     tmp_path: Path) -> None:
     out = tmp_path / "X.fmu"
-    p = cli(*args, "--out", str(out), "--fmu", str(fmu_path), cwd=tmp_path)
+    (tmp_path / "vehicle.toml").write_text("mass = 0.5\n")
+    args = [str(fmu3_path) if a == "FMI3" else a for a in args]
+    p = cli("--fmu", str(fmu_path), *args, "--out", str(out), cwd=tmp_path)
     assert p.returncode == 2 and message in p.stderr and p.stderr.startswith("error: "), p.stderr
     assert not out.exists() and not list(tmp_path.glob(".X.fmu*"))
 

@@ -25,7 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--scenario", action="append", default=[], metavar="SCENARIO",
                    help="a profile to carry: built-in name or scenario .toml (repeatable; default: transition, "
-                        "hover, turn, deadstick)")
+                        "hover, turn, deadstick, mission)")
     p.add_argument("--fmu", metavar="PATH", help="the TailSitter FMU to linearise (default: the library's)")
     p.add_argument("--base", metavar="PATH", help="the controller FMU to copy (default: the library's; an FMI 3.0 "
                    "one gives an FMI 3.0 copy)")
@@ -33,12 +33,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
+    from fmpy import read_model_description
+
     from ..files import check_writable
     from ..flight.controller_design import DEFAULT_PROFILES, design_data
-    from ..flight.controller_export import ControllerDataError, write_fmu
+    from ..flight.controller_export import MAX_PROFILES, ControllerDataError, write_fmu
     from ..flight.scenarios import FlightError, ScenarioError, load
     from ..fmu import FMUNotFound, controller_for, default_fmu
     from ..simulation import unpack
+    from ..variables import INITIAL_STATE_PARAMETERS
 
     out = Path(args.out)
     if out.suffix != ".fmu":
@@ -51,6 +54,12 @@ def run(args: argparse.Namespace) -> int:
         scenarios = [load(s) for s in (args.scenario or DEFAULT_PROFILES)]
     except (ScenarioError, ParameterError) as e:
         raise UserError(str(e)) from None
+    start = sorted(set(params) & set(INITIAL_STATE_PARAMETERS))
+    if start:   # the profiles set the start: these would be silently dropped
+        raise UserError(f"{', '.join(start)}: initial-state parameters do not change the controller (each "
+                        "profile starts the TailSitter at its own first point)")
+    if len(scenarios) > MAX_PROFILES:
+        raise UserError(f"{len(scenarios)} scenarios: a controller data file holds at most {MAX_PROFILES} profiles")
     check_writable(out)
     try:
         plant = Path(args.fmu) if args.fmu else default_fmu()
@@ -60,6 +69,13 @@ def run(args: argparse.Namespace) -> int:
     for what, p in (("--fmu", plant), ("--base", base)):
         if not p.is_file():
             raise UserError(f"{what} {str(p)!r} does not exist")
+    try:
+        version = read_model_description(str(plant)).fmiVersion
+    except Exception as e:   # FMPy's reader raises what the zip or the XML parser raise
+        raise UserError(f"--fmu {str(plant)!r}: not a readable FMU ({e})") from None
+    if version != "2.0":
+        raise UserError(f"--fmu {str(plant)!r} is an FMI {version} FMU: the design linearises the FMI 2.0 "
+                        "TailSitter.fmu (build.py --fmi 2)")
     u = unpack(plant)
     try:
         data = design_data(u, scenarios, params)

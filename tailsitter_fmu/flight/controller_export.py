@@ -22,7 +22,8 @@ the vehicle that the profile's scenario sets, ``name=value`` separated by commas
 from __future__ import annotations
 
 import io
-import os
+import math
+import re
 import struct
 import zipfile
 import zlib
@@ -33,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..controller_variables import DATA_FILE
+from ..files import atomic_open
 from ..variables import BY_NAME, INITIAL_STATE_PARAMETERS, VEHICLE_PARAMETERS
 from .control import NZ, Controller, GainSchedule
 from .heading import HeadingLaw
@@ -121,7 +123,12 @@ def _plant_parse(text: str) -> dict[str, float | int]:
         var = BY_NAME.get(k)
         if var is None or var.causality != "parameter":
             raise ControllerDataError(f"profile plant settings: {k!r} is not a TailSitter parameter")
-        out[k] = int(v) if var.type == "Integer" else float(v)
+        try:
+            out[k] = int(v) if var.type == "Integer" else float(v)
+        except ValueError:
+            raise ControllerDataError(f"profile plant settings: {k} = {v!r} is not a number") from None
+        if not math.isfinite(out[k]):
+            raise ControllerDataError(f"profile plant settings: {k} = {v} is not finite")
     return out
 
 
@@ -184,8 +191,13 @@ def controller_data(ctl: Controller, profiles: Sequence[Profile], plant_guid: st
     return out
 
 
-def read(data: bytes) -> ControllerData:
-    """Parses a data file with the C reader's structural checks (magic, version, CRC, shapes)."""
+_TEXT_BLOCK = re.compile(r"(vehicle|settings)\.names|profile\.[1-9][0-9]*\.(name|plant)|plant_guid|description")
+_TABLE_BLOCK = re.compile(r"vehicle|settings|trim|gains|profile\.[1-9][0-9]*")
+
+
+def _blocks(data: bytes) -> dict[str, np.ndarray | str]:
+    """The blocks of a data file, with the C reader's structural checks: magic, version, CRC, block
+    kinds and names, no block past the end, no trailing bytes, no duplicate."""
     if len(data) < 20 or data[:8] != MAGIC:
         raise ControllerDataError("not a controller data file (bad magic or truncated)")
     (crc,) = struct.unpack_from("<I", data, len(data) - 4)
@@ -194,29 +206,96 @@ def read(data: bytes) -> ControllerData:
     version, n = struct.unpack_from("<II", data, 8)
     if version != VERSION:
         raise ControllerDataError(f"format version {version}, this package reads version {VERSION}")
-    pos, blocks = 16, {}
+    end, pos, blocks = len(data) - 4, 16, {}
     for _ in range(n):
+        if pos + 2 > end:
+            raise ControllerDataError("a block runs past the end of the file")
         kind, nl = struct.unpack_from("<cB", data, pos)
-        name = data[pos + 2:pos + 2 + nl].decode()
+        if pos + 10 + nl > end:
+            raise ControllerDataError("a block runs past the end of the file")
+        try:
+            name = data[pos + 2:pos + 2 + nl].decode("ascii")
+        except UnicodeDecodeError:
+            raise ControllerDataError("a block name is not ASCII") from None
         rows, cols = struct.unpack_from("<II", data, pos + 2 + nl)
         pos += 10 + nl
         size = rows * cols * 8 if kind == b"d" else rows
-        if pos + size > len(data) - 4:
+        if pos + size > end:
             raise ControllerDataError(f"block {name!r} runs past the end of the file")
+        if name in blocks:
+            raise ControllerDataError(f"duplicate block {name!r}")
         raw = data[pos:pos + size]
-        blocks[name] = np.frombuffer(raw, "<f8").reshape(rows, cols).copy() if kind == b"d" else raw.decode("utf-8")
+        if kind == b"d" and _TABLE_BLOCK.fullmatch(name):
+            blocks[name] = np.frombuffer(raw, "<f8").reshape(rows, cols).copy()
+        elif kind == b"s" and _TEXT_BLOCK.fullmatch(name):
+            try:
+                blocks[name] = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                raise ControllerDataError(f"block {name!r} is not UTF-8 text") from None
+        elif _TABLE_BLOCK.fullmatch(name) or _TEXT_BLOCK.fullmatch(name):
+            raise ControllerDataError(f"block {name!r} must be a {'table' if _TABLE_BLOCK.fullmatch(name) else 'text'}")
+        else:
+            raise ControllerDataError(f"unknown block {name!r}")
         pos += size
-    names = blocks["vehicle.names"].split(",")
+    if pos != end:
+        raise ControllerDataError(f"{end - pos} bytes after the last block")
+    return blocks
+
+
+def _table(blocks: Mapping[str, object], name: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
+    t = blocks.get(name)
+    if not isinstance(t, np.ndarray):
+        raise ControllerDataError(f"no table {name!r}")
+    if (rows is not None and t.shape[0] != rows) or (cols is not None and t.shape[1] != cols) or t.shape[0] < 1:
+        raise ControllerDataError(f"table {name!r} is {t.shape[0]} x {t.shape[1]}")
+    bad = np.argwhere(~np.isfinite(t))
+    if bad.size:
+        i, j = bad[0]
+        raise ControllerDataError(f"table {name!r}: row {i + 1}, column {j + 1} is not finite")
+    return t
+
+
+def read(data: bytes) -> ControllerData:
+    """Parses a data file with the C reader's structural checks (magic, version, CRC, block kinds and
+    names, shapes, finite values, increasing airspeeds and times, cut 0 or 1); the vehicle and the
+    heading law's rules are the FMU's to check (fmi2Instantiate refuses them, naming them)."""
+    blocks = _blocks(data)
+    names_text = blocks.get("vehicle.names")
+    if not isinstance(names_text, str):
+        raise ControllerDataError("no text 'vehicle.names'")
+    names = names_text.split(",")
+    if names != list(VEHICLE_PARAMETERS):
+        missing = [k for k in VEHICLE_PARAMETERS if k not in names]
+        raise ControllerDataError(f"'vehicle.names' does not list {missing[0]}" if missing
+                                  else "'vehicle.names' is not this package's vehicle table (order, extras)")
+    vehicle = _table(blocks, "vehicle", 1, len(names))
+    settings_names = str(blocks.get("settings.names", "")).split(",")
+    if settings_names != list(SETTINGS):
+        raise ControllerDataError(f"'settings.names' is not {','.join(SETTINGS)}")
+    settings = _table(blocks, "settings", 1, len(SETTINGS))
+    trim, gains = _table(blocks, "trim", None, 4), _table(blocks, "gains", None, 1 + 4 * NZ)
+    for name, t in (("trim", trim), ("gains", gains)):
+        if t.shape[0] < 2 or not np.all(np.diff(t[:, 0]) > 0):
+            raise ControllerDataError(f"table {name!r}: the first column must increase (at least 2 rows)")
     k = 1
     profiles = []
     while f"profile.{k}" in blocks:
-        profiles.append(Profile(blocks.get(f"profile.{k}.name", ""), blocks[f"profile.{k}"],
-                                _plant_parse(blocks.get(f"profile.{k}.plant", ""))))
+        rows = _table(blocks, f"profile.{k}", None, len(PROFILE_COLUMNS))
+        if rows.shape[0] > 1 and not np.all(np.diff(rows[:, 0]) > 0):
+            raise ControllerDataError(f"table 'profile.{k}': the times must increase")
+        cut = rows[:, PROFILE_COLUMNS.index("cut")]
+        if not np.all((cut == 0.0) | (cut == 1.0)):
+            raise ControllerDataError(f"table 'profile.{k}': cut must be 0 or 1")
+        profiles.append(Profile(str(blocks.get(f"profile.{k}.name", "")), rows,
+                                _plant_parse(str(blocks.get(f"profile.{k}.plant", "")))))
         k += 1
-    return ControllerData(vehicle=dict(zip(names, blocks["vehicle"][0].tolist())),
-                          settings=dict(zip(blocks["settings.names"].split(","), blocks["settings"][0].tolist())),
-                          trim=blocks["trim"], gains=blocks["gains"], profiles=tuple(profiles),
-                          plant_guid=blocks.get("plant_guid", ""), description=blocks.get("description", ""))
+    extra = sorted(n for n in blocks if n.startswith("profile.") and int(n.split(".")[1]) > k - 1)
+    if extra:
+        raise ControllerDataError(f"block {extra[0]!r} without the profiles before it")
+    return ControllerData(vehicle=dict(zip(names, vehicle[0].tolist())),
+                          settings=dict(zip(SETTINGS, settings[0].tolist())),
+                          trim=trim, gains=gains, profiles=tuple(profiles),
+                          plant_guid=str(blocks.get("plant_guid", "")), description=str(blocks.get("description", "")))
 
 
 def read_fmu(fmu: str | Path) -> ControllerData:
@@ -248,12 +327,7 @@ def write_fmu(base: str | Path, data: bytes, out: str | Path) -> Path:
                 if item.filename != RESOURCE:
                     dst.writestr(item, src.read(item.filename))
             dst.writestr(RESOURCE, data)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
-    try:
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_open(out, "wb") as f:
+        f.write(buf.getvalue())
     return out
 

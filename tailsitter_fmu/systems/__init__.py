@@ -17,6 +17,7 @@ air): these systems fly the profile in still air.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import zipfile
 from collections.abc import Mapping
@@ -27,6 +28,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from ..controller_variables import ACTUATORS, OBSERVED
+from ..files import atomic_write
 from ..flight.controller_export import PROFILE_COLUMNS, read_fmu
 from ..linearize import OperatingPoint, initial_parameters
 from ..variables import BY_NAME, VEHICLE_PARAMETERS
@@ -60,6 +62,9 @@ def flight(controller_fmu: str | Path, profile: int = 1) -> Flight:
     trim of the profile's first point (its speed along its heading, the data file's trim table, as
     flight/plan.py starts a scenario), at its position and heading; the vehicle parameters that
     differ from the TailSitter's defaults are set as the controller was designed for them."""
+    if isinstance(profile, bool) or not isinstance(profile, numbers.Integral):
+        raise TypeError(f"profile = {profile!r} must be an integer (1 .. the data file's profiles)")
+    profile = int(profile)
     data = read_fmu(controller_fmu)
     if not 1 <= profile <= len(data.profiles):
         raise ValueError(f"{controller_fmu}: profile {profile} is not one of 1 .. {len(data.profiles)}")
@@ -150,14 +155,11 @@ def osp_structure(f: Flight, plant_source: str, controller_source: str) -> str:
     return "\n".join(lines)
 
 
-def _atomic(out: Path, write) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
-    try:
-        write(tmp)
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+def _atomic(out: Path, write, *fmus: Path) -> Path:
+    for p in fmus:
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no such FMU")
+    atomic_write(out, write)
     return out
 
 
@@ -173,7 +175,7 @@ def write_ssp(out: str | Path, plant_fmu: str | Path, controller_fmu: str | Path
             z.write(plant_fmu, f"resources/{plant_fmu.name}")
             z.write(controller_fmu, f"resources/{controller_fmu.name}")
 
-    return _atomic(Path(out), write)
+    return _atomic(Path(out), write, plant_fmu, controller_fmu)
 
 
 def write_osp(out: str | Path, plant_fmu: str | Path, controller_fmu: str | Path, profile: int = 1) -> Path:
@@ -183,4 +185,4 @@ def write_osp(out: str | Path, plant_fmu: str | Path, controller_fmu: str | Path
     rel = [Path(os.path.relpath(Path(p).resolve(), out.parent.resolve())).as_posix()
            for p in (plant_fmu, controller_fmu)]
     text = osp_structure(f, *rel)
-    return _atomic(out, lambda tmp: tmp.write_text(text))
+    return _atomic(out, lambda tmp: tmp.write_text(text), Path(plant_fmu), Path(controller_fmu))
