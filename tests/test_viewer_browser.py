@@ -201,7 +201,7 @@ def test_signal_picker_plots_any_column_with_its_unit(live: tuple[ViewerApp, Any
     units = page.evaluate("""() => Object.fromEntries([...document.querySelectorAll('#tsv-picker .tsv-item')]
         .map(e => [e.dataset.signal, e.querySelector('.tsv-unit').textContent]))""")
     assert units["pitch"] == "deg" and units["omega1"] == "rpm" and units["p"] == "deg/s" and units["ref_pitch"] == "deg"
-    assert units["omega1_act"] == "" and units["airspeed"] == "m/s" and units["phase"] == ""
+    assert units["omega1_act"] == "rpm" and units["airspeed"] == "m/s" and units["phase"] == ""
     assert len(units) == len(session(live).app.runs.primary.columns) - 1  # all but time
     picker.locator(".tsv-search").fill("omega1_act")
     picker.locator('[data-signal="omega1_act"]').click()

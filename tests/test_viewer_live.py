@@ -53,7 +53,8 @@ def test_on_rows_hands_over_the_flight_in_slices_of_a_tenth_of_a_second(fmu_path
     got = np.concatenate(calls)
     assert got.dtype == res.result.dtype and np.array_equal(got, res.result)  # every row once, in order
     sizes = [c.size for c in calls]
-    assert sizes[:-1] == [10] * (len(sizes) - 1) and 1 <= sizes[-1] <= 10  # 0.1 s at 10 ms, then the rest
+    # the first slice is t = 0 to 0.1 s (11 rows), then 0.1 s at 10 ms each, then the rest
+    assert sizes[0] == 11 and sizes[1:-1] == [10] * (len(sizes) - 2) and 1 <= sizes[-1] <= 10
     assert calls[-1]["time"][-1] == res.result["time"][-1]
 
 

@@ -50,9 +50,10 @@ def test_setpoints_take_the_unit_of_their_variable_and_unknown_columns_none() ->
     s = signal_for("ref_pitch")
     assert (s.unit, s.ref_of, s.group) == ("deg", "pitch", "References (setpoints)") and s.factor == pytest.approx(DEG)
     assert signal_for("ref_airspeed").unit == "m/s"
-    act = signal_for("omega1_act")  # not a variable (yet): shown raw
-    assert act.unit == "" and act.factor == 1.0 and act.label == "omega1_act" and act.group == "Propellers"
-    assert signal_for("my_sensor").group == "Other"
+    act = signal_for("omega1_act")  # an FMU output (the actuator lag's state): rad/s shown in rpm
+    assert act.unit == "rpm" and act.factor == pytest.approx(RPM) and act.group == "Propellers"
+    raw = signal_for("my_sensor")  # not a variable: shown raw
+    assert raw.unit == "" and raw.factor == 1.0 and raw.label == "my_sensor" and raw.group == "Other"
     assert signal_for("ref_").ref_of is None  # a bare prefix is not a reference
     assert signal_for("phase").group == "Phase"
     names = [s.name for s in catalog(["time", "ref_pitch", "pitch", "my_sensor", "pos_n", "u"])]
@@ -89,7 +90,7 @@ def test_payload_carries_every_column_of_every_run_with_units(tmp_path: Path, fl
     assert "phase" not in r1["cols"] and r1["phases"] == []  # a plain FMPy result
     assert [ph[3] for ph in r0["phases"]] == ["hover", "transition", "cruise", "turn", "cruise"]
     sig = p["signals"]
-    assert sig["omega1"]["unit"] == "rpm" and sig["ref_pitch"]["unit"] == "deg" and sig["omega1_act"]["unit"] == ""
+    assert sig["omega1"]["unit"] == "rpm" and sig["ref_pitch"]["unit"] == "deg" and sig["omega1_act"]["unit"] == "rpm"
     assert ["height", "ref_height"] in p["charts"] and all(all(s in sig for s in c) for c in p["charts"])
     e = p["envelope"]
     assert e["omega_max_rpm"] == pytest.approx(850 * RPM) and e["delta_max_deg"] == pytest.approx(28.6479, abs=1e-3)
