@@ -16,7 +16,7 @@ import numpy as np
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CoSimulation, fmi2False)
 from fmpy.util import write_csv
 
 from .files import atomic_write
@@ -77,6 +77,11 @@ def unpack(fmu_path: str | Path) -> Unpacked:
     return Unpacked(Path(fmu_path), directory, md.guid, md.coSimulation.modelIdentifier, vr, types, dd)
 
 
+def resource_uri(directory: str | Path) -> str:
+    """fmi2Instantiate's fmuResourceLocation of a directory: a file URI ending in a slash."""
+    return Path(directory).resolve().as_uri() + "/"
+
+
 @dataclass
 class Instance:
     """One co-simulation instance, initialised with ``params`` (names of the variable table)."""
@@ -87,12 +92,22 @@ class Instance:
     start_time: float = 0.0
     name: str = "tailsitter"
     log: list[LogEntry] = field(default_factory=list)
+    resources: Path | None = None  # the resource directory fmi2Instantiate names (None: the FMU's own)
 
     def __post_init__(self) -> None:
         self._callbacks = make_callbacks(self.log)
         self.slave = FMU2Slave(guid=self.fmu.guid, unzipDirectory=self.fmu.directory,
                                modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
-        self.slave.instantiate(callbacks=self._callbacks)
+        resources = Path(self.fmu.directory) / "resources" if self.resources is None else Path(self.resources)
+        self.slave.callbacks = self._callbacks
+        self.slave.component = self.slave.fmi2Instantiate(self.name.encode(), fmi2CoSimulation, self.fmu.guid.encode(),
+                                                          resource_uri(resources).encode(),
+                                                          ctypes.byref(self._callbacks), fmi2False, fmi2False)
+        if not self.slave.component:
+            lines = "; ".join(m for _, _, m in self.log) or "no log message"
+            self.slave.freeLibrary()
+            self.slave = None
+            raise FMUError(f"fmi2Instantiate of {self.fmu.path.name} failed: {lines}")
         self.time = self.start_time
         try:
             self._call(self.slave.setupExperiment, tolerance=self.tolerance, startTime=self.start_time)

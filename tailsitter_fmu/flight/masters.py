@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulation import FMUError, Instance, Unpacked, make_callbacks
+from ..simulation import FMUError, Instance, Unpacked, resource_uri
 
 U = C.c_uint
 D = C.c_double
@@ -88,10 +88,6 @@ def binary(u: Unpacked) -> Path:
     from fmpy import platform, sharedLibraryExtension
 
     return Path(u.directory) / "binaries" / platform / f"{u.model_identifier}{sharedLibraryExtension}"
-
-
-def resource_uri(directory: Path) -> str:
-    return Path(directory).resolve().as_uri() + "/"
 
 
 # --- the C master -------------------------------------------------------------------------------------
@@ -182,33 +178,7 @@ class ControllerInstance(Instance):
 
     def __init__(self, fmu: Unpacked, resources: Path, params: dict, name: str = "controller",
                  start_time: float = 0.0):
-        self._resources = resources
-        super().__init__(fmu, params=params, name=name, start_time=start_time)
-
-    def __post_init__(self) -> None:   # Instance's, with fmi2Instantiate's resource location ours
-        from fmpy.fmi2 import FMU2Slave, fmi2CoSimulation
-
-        self._callbacks = make_callbacks(self.log)
-        self.slave = FMU2Slave(guid=self.fmu.guid, unzipDirectory=self.fmu.directory,
-                               modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
-        self.slave.callbacks = self._callbacks
-        self.slave.component = self.slave.fmi2Instantiate(self.name.encode(), fmi2CoSimulation, self.fmu.guid.encode(),
-                                                          resource_uri(self._resources).encode(),
-                                                          C.byref(self._callbacks), False, False)
-        if not self.slave.component:
-            lines = "; ".join(m for _, _, m in self.log) or "no log message"
-            self.slave.freeLibrary()
-            self.slave = None
-            raise FMUError(f"fmi2Instantiate of the controller failed: {lines}")
-        self.time = self.start_time
-        try:
-            self._call(self.slave.setupExperiment, tolerance=None, startTime=self.start_time)
-            self._call(self.slave.enterInitializationMode)
-            self.set(**self.params)
-            self._call(self.slave.exitInitializationMode)
-        except BaseException:
-            self.close()
-            raise
+        super().__init__(fmu, params=params, name=name, start_time=start_time, resources=resources)
 
 
 def run_python(loop: Loop) -> None:
