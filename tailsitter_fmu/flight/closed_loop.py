@@ -22,18 +22,17 @@ from pathlib import Path
 import numpy as np
 
 from ..controller_variables import DATA_FILE, OBSERVED
-from ..linearize import initial_parameters
 from ..parameters import Params
 from ..simulation import RECORD_DEFAULT, FMUError, Unpacked, unpack
-from ..variables import BY_NAME, INITIAL_STATE_PARAMETERS
-from .control import Controller, ControlDesignError, TrimTable, build_schedule
+from ..variables import BY_NAME
+from .control import Controller, TrimTable
 from .controller_export import controller_data, profile
 from .masters import Loop, run_c, run_python
 from .metrics import compute_metrics
-from .plan import Plan, plan
-from .runner import REF_COLUMNS, RESULT_COLUMNS, RESULT_DTYPE, ScenarioResult
+from .plan import Plan
+from .runner import (REF_COLUMNS, RESULT_COLUMNS, RESULT_DTYPE, ScenarioResult, prepare, scenario_controller,
+                     start_parameters)
 from .settings import FlightError, Scenario
-from .validation import speed_needed, validate
 
 CONTROLLER = "TailSitterController"
 MASTERS = ("auto", "c", "python")
@@ -59,28 +58,10 @@ class Design:
                                description=f"scenario {self.scenario.source}")
 
 
-def prepare(sc: Scenario, params: Mapping[str, object] | None = None,
-            design_params: Mapping[str, object] | None = None) -> tuple[Params, Params, TrimTable, Plan]:
-    """Validation and plan exactly as ``runner.run`` does them: (simulated vehicle, design vehicle,
-    the design vehicle's trim table, the plan); ScenarioError before any FMU exists."""
-    p_sim, table_sim = validate(sc, params)
-    if design_params is None:
-        p_des, table = p_sim, table_sim
-    else:
-        p_des, table = validate(sc, design_params)
-    return p_sim, p_des, table, plan(sc, table, p_sim)
-
-
 def design(sc: Scenario, fmu: Unpacked, prepared: tuple[Params, Params, TrimTable, Plan]) -> Design:
-    """The runner's controller design (the same calls) for a prepared scenario."""
+    """The runner's controller design (the same calls) for a scenario ``prepare``d."""
     p_sim, p_des, table, pl = prepared
-    try:
-        schedule = build_schedule(fmu, p_des, min(speed_needed(sc, pl) + 2.0, float(table.V[-1])), table=table)
-    except ControlDesignError as e:
-        raise FlightError(f"controller design failed: {e}") from None
-    except FMUError as e:
-        raise FlightError(f"FMI call failed while linearising the FMU: {e}") from None
-    return Design(sc, p_sim, p_des, pl, Controller(schedule, p_des, heading=sc.controller))
+    return Design(sc, p_sim, p_des, pl, scenario_controller(sc, fmu, p_des, table, pl))
 
 
 _LOCAL = threading.local()
@@ -127,13 +108,7 @@ def fly(d: Design, plant: Unpacked, controller: Unpacked, master: str = "auto") 
         raise ValueError(f"master {master!r}: use one of {', '.join(MASTERS)}")
     sc, pl = d.scenario, d.plan
     n = pl.t.size - 1
-    init = initial_parameters(pl.start, np.zeros(12))
-    init.update(pos_n0=float(pl.pos[0, 0]), pos_e0=float(pl.pos[0, 1]), pos_d0=float(pl.pos[0, 2]),
-                yaw0=float(pl.yaw[0]))
-    # the runner's start values: every parameter of the simulated vehicle (the actuator dynamics, the ground
-    # ... as the scenario sets them), the initial state from the plan
-    sim = {k: v for k, v in d.params.items() if k not in INITIAL_STATE_PARAMETERS}
-    sim.update(init)
+    sim = start_parameters(d.params, pl)
     real = {k: float(v) for k, v in sim.items() if BY_NAME[k].type == "Real"}
     ints = {k: int(v) for k, v in sim.items() if BY_NAME[k].type == "Integer"}
     out = np.zeros(n + 1, dtype=RESULT_DTYPE)

@@ -26,7 +26,7 @@ from ..linearize import initial_parameters
 from ..parameters import Params
 from ..simulation import RECORD_DEFAULT, FMUError, Instance, Unpacked, unpack
 from ..variables import INITIAL_STATE_PARAMETERS
-from .control import OBSERVED, Controller, ControlDesignError, build_schedule
+from .control import OBSERVED, Controller, ControlDesignError, TrimTable, build_schedule
 from .metrics import compute_metrics, summarize
 from .phases import PHASE_COLUMN, REF_PREFIX
 from .plan import Plan, plan
@@ -88,24 +88,12 @@ def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, params: Mapping[
     ``on_rows(rows)`` is called during the flight with the rows recorded since its previous call
     (about every 0.1 s of simulated time, and once at the end; see the module doc).
     """
-    p_sim, table_sim = validate(sc, params)
-    if design_params is None:
-        p_des, table = p_sim, table_sim
-    else:
-        p_des, table = validate(sc, design_params)
-    pl = plan(sc, table, p_sim)
+    p_sim, p_des, table, pl = prepare(sc, params, design_params)
     if on_validated is not None:
         on_validated()
     unpacked, owns = _resolve_fmu(fmu)
     try:
-        try:
-            schedule = build_schedule(unpacked, p_des, min(speed_needed(sc, pl) + 2.0, float(table.V[-1])),
-                                      table=table)
-        except ControlDesignError as e:
-            raise FlightError(f"controller design failed: {e}") from None
-        except FMUError as e:
-            raise FlightError(f"FMI call failed while linearising the FMU: {e}") from None
-        result = _fly(sc, unpacked, p_sim, Controller(schedule, p_des, heading=sc.controller), pl, progress, on_rows)
+        result = _fly(sc, unpacked, p_sim, scenario_controller(sc, unpacked, p_des, table, pl), pl, progress, on_rows)
     finally:
         if owns:
             unpacked.close()
@@ -113,16 +101,46 @@ def run(sc: Scenario, fmu: str | Path | Unpacked | None = None, params: Mapping[
                           params=p_sim)
 
 
+def prepare(sc: Scenario, params: Mapping[str, object] | None = None,
+            design_params: Mapping[str, object] | None = None) -> tuple[Params, Params, TrimTable, Plan]:
+    """Validation and plan: (simulated vehicle, design vehicle, the design vehicle's trim table, the
+    plan); ScenarioError before any FMU exists."""
+    p_sim, table_sim = validate(sc, params)
+    if design_params is None:
+        p_des, table = p_sim, table_sim
+    else:
+        p_des, table = validate(sc, design_params)
+    return p_sim, p_des, table, plan(sc, table, p_sim)
+
+
+def scenario_controller(sc: Scenario, fmu: Unpacked, p_des: Params, table: TrimTable, pl: Plan) -> Controller:
+    """The controller for a prepared scenario: one schedule through the FMU's linearisations up to the
+    plan's fastest speed + 2 m/s (at most the trim table's)."""
+    try:
+        schedule = build_schedule(fmu, p_des, min(speed_needed(sc, pl) + 2.0, float(table.V[-1])), table=table)
+    except ControlDesignError as e:
+        raise FlightError(f"controller design failed: {e}") from None
+    except FMUError as e:
+        raise FlightError(f"FMI call failed while linearising the FMU: {e}") from None
+    return Controller(schedule, p_des, heading=sc.controller)
+
+
+def start_parameters(params: Mapping[str, object], pl: Plan) -> dict[str, object]:
+    """The TailSitter's start values for a flight: every parameter of the simulated vehicle (the
+    actuator dynamics, the ground ... as the scenario sets them), the initial state from the plan."""
+    init = initial_parameters(pl.start, np.zeros(12))
+    init.update(pos_n0=float(pl.pos[0, 0]), pos_e0=float(pl.pos[0, 1]), pos_d0=float(pl.pos[0, 2]),
+                yaw0=float(pl.yaw[0]))
+    out: dict[str, object] = {k: v for k, v in params.items() if k not in INITIAL_STATE_PARAMETERS}
+    out.update(init)
+    return out
+
+
 def _fly(sc: Scenario, fmu: Unpacked, params: Params, ctl: Controller, pl: Plan, progress: bool,
          on_rows: RowsHook | None = None) -> np.ndarray:
     dt = sc.step
     n = pl.t.size - 1
-    init = initial_parameters(pl.start, np.zeros(12))
-    init["pos_d0"] = float(pl.pos[0, 2])
-    init["pos_n0"], init["pos_e0"] = float(pl.pos[0, 0]), float(pl.pos[0, 1])
-    init["yaw0"] = float(pl.yaw[0])
-    sim_params = {k: v for k, v in params.items() if k not in INITIAL_STATE_PARAMETERS}
-    sim_params.update(init)
+    sim_params = start_parameters(params, pl)
     record = list(RECORD_DEFAULT)
     out = np.zeros(n + 1, dtype=RESULT_DTYPE)
     nrec = 1 + len(record)
