@@ -141,3 +141,27 @@ def test_without_the_law_the_wind_from_behind_is_refused_and_would_be_lost(unpac
     monkeypatch.setattr(validation, "MAX_TAILWIND", 1e9)
     res = scenarios.run(sc, fmu=unpacked)
     assert res.metrics["peak_position_error"] > 10.0
+
+
+def test_the_sequence_form_is_the_per_sample_law_bit_for_bit() -> None:
+    """Weathervane.run (the plan's headings in one loop) is __call__ sample by sample, bitwise: gusty
+    wind through the hysteresis and the dead band, both vane offsets, planned speeds through the
+    blend, and motors-off samples where the state waits."""
+    rng = np.random.default_rng(7)
+    n, dt = 3000, 0.01
+    t = np.arange(n) * dt
+    wind = np.column_stack([3.0 * np.sin(0.4 * t) + rng.normal(0, 0.8, n), 2.0 * np.cos(0.23 * t) + rng.normal(0, 0.8, n),
+                            np.zeros(n)])
+    vel = np.column_stack([np.clip(t - 10.0, 0.0, 6.0), 0.5 * np.sin(0.1 * t), np.zeros(n)])
+    yaw = 0.3 * np.sin(0.05 * t)
+    rate = np.gradient(yaw, dt)
+    vane = np.where((t > 5.0) & (t < 15.0), math.pi / 2, 0.0)
+    cut = (t > 20.0) & (t < 21.0)
+    a, b = Weathervane(HeadingLaw()), Weathervane(HeadingLaw())
+    seq = a.run(vel, yaw, rate, wind, dt, vane_offset=vane, cut=cut)
+    one = [float(yaw[k]) if cut[k] else b(vel[k], float(yaw[k]), float(rate[k]), wind[k], dt, float(vane[k]))[0]
+           for k in range(n)]
+    assert seq == one
+    assert max(abs(x - float(y)) for x, y in zip(seq, yaw)) > 0.5   # the law did turn the vehicle
+    assert (a.wind_n, a.wind_e, a.target, a.engaged, a.offset, a.rate) == (b.wind_n, b.wind_e, b.target, b.engaged,
+                                                                           b.offset, b.rate)
