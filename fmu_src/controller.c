@@ -64,13 +64,13 @@ static void reference(const FmuInstance *c, double t, CtlRef *ref, int *cut, int
     const double *b = lo + 1 < p->n ? ROW(lo + 1) : a;
 #undef ROW
     for (int i = 0; i < 3; i++) {
-        ref->pos[i] = s == 0.0 ? a[PR_POS + i] : a[PR_POS + i] + s * (b[PR_POS + i] - a[PR_POS + i]);
-        ref->vel[i] = s == 0.0 ? a[PR_VEL + i] : a[PR_VEL + i] + s * (b[PR_VEL + i] - a[PR_VEL + i]);
-        ref->acc[i] = s == 0.0 ? a[PR_ACC + i] : a[PR_ACC + i] + s * (b[PR_ACC + i] - a[PR_ACC + i]);
+        ref->pos[i] = s == 0.0 ? a[PR_POS_N + i] : a[PR_POS_N + i] + s * (b[PR_POS_N + i] - a[PR_POS_N + i]);
+        ref->vel[i] = s == 0.0 ? a[PR_VEL_N + i] : a[PR_VEL_N + i] + s * (b[PR_VEL_N + i] - a[PR_VEL_N + i]);
+        ref->acc[i] = s == 0.0 ? a[PR_ACC_N + i] : a[PR_ACC_N + i] + s * (b[PR_ACC_N + i] - a[PR_ACC_N + i]);
     }
     ref->yaw = s == 0.0 ? a[PR_YAW] : a[PR_YAW] + s * (b[PR_YAW] - a[PR_YAW]);
     ref->yaw_rate = s == 0.0 ? a[PR_YAW_RATE] : a[PR_YAW_RATE] + s * (b[PR_YAW_RATE] - a[PR_YAW_RATE]);
-    ref->vane_offset = a[PR_VANE];   /* a setting, not a trajectory: held from the row at or before t, as cut */
+    ref->vane_offset = a[PR_VANE_OFFSET];   /* a setting, not a trajectory: held from the row at or before t, as cut */
     *cut = a[PR_CUT] != 0.0;
     *phase = (int)a[PR_PHASE];
 }

@@ -12,13 +12,9 @@
 #define PY_PI 3.141592653589793
 #define DEG_TO_RAD (PY_PI / 180.0)
 
-/* The names of the "settings" table, in its order (controller_export.SETTINGS). */
-static const char *const SETTINGS[] = {
-    "omega_min", "wind_tau", "position_clip", "integral_clip", "weathervane", "engage_speed", "release_speed",
-    "dead_band_deg", "max_rate_deg", "max_accel_deg", "time_constant", "wind_filter", "blend_start", "blend_end",
-};
-enum { S_OMEGA_MIN, S_WIND_TAU, S_POSITION_CLIP, S_INTEGRAL_CLIP, S_WEATHERVANE, S_ENGAGE, S_RELEASE, S_DEAD_BAND,
-       S_MAX_RATE, S_MAX_ACCEL, S_TIME_CONSTANT, S_WIND_FILTER, S_BLEND_START, S_BLEND_END, N_SETTINGS };
+/* The names of the "settings" table, in its order (S_*). */
+static const char *const SETTINGS[N_SETTINGS] = {CTL_SETTING_NAMES};
+typedef char check_trim_cols[(CTL_TRIM_COLS == CTL_FORMAT_TRIM_COLS) ? 1 : -1];
 
 static uint32_t get_u32(const unsigned char *p) {
     return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
@@ -163,20 +159,20 @@ static int check_settings(const double *s, const double omega_max, char *msg, si
     if (s[S_WEATHERVANE] != 0.0 && s[S_WEATHERVANE] != 1.0)
         return fail(msg, len, "settings", "weathervane", s[S_WEATHERVANE], "must be 0 or 1");
     /* the rules of HeadingLaw.check (flight/heading.py) */
-    static const int positive[] = {S_ENGAGE, S_MAX_RATE, S_MAX_ACCEL, S_TIME_CONSTANT};
-    static const int non_negative[] = {S_RELEASE, S_WIND_FILTER, S_BLEND_START, S_DEAD_BAND};
+    static const int positive[] = {S_ENGAGE_SPEED, S_MAX_RATE_DEG, S_MAX_ACCEL_DEG, S_TIME_CONSTANT};
+    static const int non_negative[] = {S_RELEASE_SPEED, S_WIND_FILTER, S_BLEND_START, S_DEAD_BAND_DEG};
     for (size_t i = 0; i < sizeof positive / sizeof positive[0]; i++)
         if (!(s[positive[i]] > 0.0)) return fail(msg, len, "settings", SETTINGS[positive[i]], s[positive[i]], "must be > 0");
     for (size_t i = 0; i < sizeof non_negative / sizeof non_negative[0]; i++)
         if (!(s[non_negative[i]] >= 0.0))
             return fail(msg, len, "settings", SETTINGS[non_negative[i]], s[non_negative[i]], "must be >= 0");
-    if (!(s[S_RELEASE] < s[S_ENGAGE]))
-        return fail(msg, len, "settings", "release_speed", s[S_RELEASE], "must be below engage_speed (the hysteresis)");
-    if (!(s[S_DEAD_BAND] < 90.0)) return fail(msg, len, "settings", "dead_band_deg", s[S_DEAD_BAND], "must be below 90");
+    if (!(s[S_RELEASE_SPEED] < s[S_ENGAGE_SPEED]))
+        return fail(msg, len, "settings", "release_speed", s[S_RELEASE_SPEED], "must be below engage_speed (the hysteresis)");
+    if (!(s[S_DEAD_BAND_DEG] < 90.0)) return fail(msg, len, "settings", "dead_band_deg", s[S_DEAD_BAND_DEG], "must be below 90");
     if (!(s[S_BLEND_START] < s[S_BLEND_END]))
         return fail(msg, len, "settings", "blend_end", s[S_BLEND_END], "must be above blend_start");
-    if (s[S_MAX_ACCEL] * s[S_TIME_CONSTANT] < s[S_MAX_RATE])
-        return fail(msg, len, "settings", "max_accel_deg", s[S_MAX_ACCEL],
+    if (s[S_MAX_ACCEL_DEG] * s[S_TIME_CONSTANT] < s[S_MAX_RATE_DEG])
+        return fail(msg, len, "settings", "max_accel_deg", s[S_MAX_ACCEL_DEG],
                     "is below max_rate_deg / time_constant: the heading would overshoot its target");
     return 0;
 }
@@ -283,11 +279,11 @@ int ctl_data_parse(const unsigned char *buf, size_t size, CtlData *out, CtlAlloc
     d->integral_clip = set[S_INTEGRAL_CLIP];
     CtlHeadingLaw *h = &d->heading;
     h->weathervane = set[S_WEATHERVANE] != 0.0;
-    h->engage_speed = set[S_ENGAGE];
-    h->release_speed = set[S_RELEASE];
-    h->dead_band = set[S_DEAD_BAND] * DEG_TO_RAD;
-    h->max_rate = set[S_MAX_RATE] * DEG_TO_RAD;
-    h->max_accel = set[S_MAX_ACCEL] * DEG_TO_RAD;
+    h->engage_speed = set[S_ENGAGE_SPEED];
+    h->release_speed = set[S_RELEASE_SPEED];
+    h->dead_band = set[S_DEAD_BAND_DEG] * DEG_TO_RAD;
+    h->max_rate = set[S_MAX_RATE_DEG] * DEG_TO_RAD;
+    h->max_accel = set[S_MAX_ACCEL_DEG] * DEG_TO_RAD;
     h->time_constant = set[S_TIME_CONSTANT];
     h->wind_filter = set[S_WIND_FILTER];
     h->blend_start = set[S_BLEND_START];

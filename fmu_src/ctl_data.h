@@ -9,17 +9,8 @@
 
 #include <stddef.h>
 
+#include "ctl_format.h"   /* generated: magic, version, limits, S_* and PR_* (controller_format.py) */
 #include "ctl_law.h"
-
-#define CTL_DATA_FILE "controller.dat"
-#define CTL_DATA_MAGIC "TSCTLDAT"
-#define CTL_DATA_VERSION 2u   /* 2: the profiles' vane_offset column, profile.k.plant (issue 15b) */
-#define CTL_DATA_MAX_BYTES (64u * 1024u * 1024u)
-#define CTL_MAX_PROFILES 64
-#define CTL_PROFILE_COLS 15   /* t, pos_n/e/d, vel_n/e/d, acc_n/e/d, yaw, yaw_rate, vane_offset, cut, phase */
-
-enum { PR_T = 0, PR_POS = 1, PR_VEL = 4, PR_ACC = 7, PR_YAW = 10, PR_YAW_RATE = 11, PR_VANE = 12, PR_CUT = 13,
-       PR_PHASE = 14 };
 
 typedef struct {
     const double *rows;        /* n x CTL_PROFILE_COLS, t strictly increasing */

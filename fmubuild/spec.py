@@ -124,6 +124,7 @@ def controller() -> ModelSpec:
     from tailsitter_fmu import __version__
     from tailsitter_fmu import controller_variables as C
 
+    from .cheaders import controller_format_header
     from .documentation import controller_documentation
 
     return ModelSpec(
@@ -135,7 +136,8 @@ def controller() -> ModelSpec:
         integer_vr_base=C.INTEGER_VR_BASE,
         sources=("controller.c", "ctl_law.c", "ctl_data.c") + VEHICLE_SOURCES,
         headers=("controller.h", "ctl_law.h", "ctl_data.h") + VEHICLE_HEADERS,
-        data_header="controller.h", generated=vehicle_generated(False), directional_derivatives=False,
+        data_header="controller.h", generated={**vehicle_generated(False), "ctl_format.h": controller_format_header()},
+        directional_derivatives=False,
         default_experiment={"startTime": 0.0, "stopTime": 35.0, "stepSize": 0.01},
         documentation=controller_documentation,
         author="tailsitter_fmu developers", license="BSD-2-Clause", generation_tool="tailsitter_fmu build.py")

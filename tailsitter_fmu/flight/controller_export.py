@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller_variables import DATA_FILE
+from ..controller_format import MAGIC, MAX_BYTES, MAX_PROFILES, PROFILE_COLUMNS, RESOURCE, SETTINGS, VERSION
 from ..files import atomic_open
 from ..variables import BY_NAME, INITIAL_STATE_PARAMETERS, VEHICLE_PARAMETERS
 from .control import NZ, Controller, GainSchedule
@@ -41,16 +41,6 @@ from .heading import HeadingLaw
 from .plan import Plan
 from .settings import Scenario
 
-MAGIC = b"TSCTLDAT"
-VERSION = 2
-SETTINGS: tuple[str, ...] = ("omega_min", "wind_tau", "position_clip", "integral_clip", "weathervane", "engage_speed",
-                             "release_speed", "dead_band_deg", "max_rate_deg", "max_accel_deg", "time_constant",
-                             "wind_filter", "blend_start", "blend_end")
-PROFILE_COLUMNS: tuple[str, ...] = ("t", "pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e",
-                                    "acc_d", "yaw", "yaw_rate", "vane_offset", "cut", "phase")
-MAX_PROFILES = 64
-MAX_BYTES = 64 * 1024 * 1024
-RESOURCE = f"resources/{DATA_FILE}"
 
 
 class ControllerDataError(ValueError):
