@@ -159,6 +159,7 @@ TSL_EXPORT int tsl_run(TslRun *r) {
     const int with_ctl = r->ctl_library != NULL;
     r->rows_done = 0;
     if (r->error && r->error_len) r->error[0] = '\0';
+    if (r->n_obs > 64) { say(r, "%zu observed outputs: at most 64", r->n_obs); goto done; }
     if (load(r, &plant, r->plant_library, "plant")) goto done;
     if (with_ctl && load(r, &ctl, r->ctl_library, "controller")) goto done;
     plant.c = plant.instantiate("plant", fmi2CoSimulation, r->plant_guid, r->plant_resources, &cb, fmi2False, fmi2False);
@@ -181,7 +182,6 @@ TSL_EXPORT int tsl_run(TslRun *r) {
     }
     double y[64], u[7];            /* the plant's 4 commands and 3 wind components, set in one call */
     unsigned in_vr[7];
-    if (r->n_obs > 64) { say(r, "%zu observed outputs: at most 64", r->n_obs); goto done; }
     for (int i = 0; i < 4; i++) in_vr[i] = r->plant_act_vr[i];
     for (int i = 0; i < 3; i++) in_vr[4 + i] = r->plant_wind_vr[i];
     for (size_t k = 0; k <= r->n_steps; k++) {

@@ -454,7 +454,11 @@ int ctl_law(const CtlDesign *d, CtlState *state, const CtlObs *y, const CtlRef *
     ctl_state_pack(&s, all, flags);
     for (int i = 0; i < CTL_STATE_REALS; i++)
         if (!isfinite(all[i])) {
-            snprintf(why, len, "the law's state became non-finite (state value %d)", i);
+            static const char *const names[CTL_STATE_REALS] = {
+                "integral_n", "integral_e", "integral_d", "wind_n", "wind_e", "wind_d", "x_ff[0]", "x_ff[1]",
+                "x_ff[2]", "key[0]", "key[1]", "key[2]", "key[3]", "ff_res", "offset_seen", "hw_n", "hw_e", "target",
+                "offset", "rate"};   /* ctl_state_pack's order */
+            snprintf(why, len, "the law's state became non-finite (%s = %g)", names[i], all[i]);
             return 1;
         }
     for (int i = 0; i < CTL_NU; i++)
