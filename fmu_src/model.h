@@ -1,8 +1,8 @@
 /* The phi-theory tilt-body vehicle (Lustosa, Defay, Moschetta, JGCD 2019, Sec. VI).
  *
  * A small model file with no FMI in it: parameter checks, derived constants, the right-hand side
- * of the 13-state equations of motion (Eqs. 90, 92, 97-99) and the outputs.  All state lives in
- * the caller's instance; nothing here allocates or keeps globals.
+ * of the equations of motion (Eqs. 90, 92, 97-99; the paper's 13 states and 4 actuator lag states)
+ * and the outputs.  All state lives in the caller's instance; nothing here allocates or keeps globals.
  */
 #ifndef TAILSITTER_MODEL_H
 #define TAILSITTER_MODEL_H
@@ -10,6 +10,7 @@
 #include <stddef.h>
 
 #include "variables.h"
+#include "vehicle.h"
 
 /* State vector: NED position, body velocity (inertial, in body axes), body rates, quaternion (the
  * paper's 13 states), then the actuator lag states (propeller speeds, elevon deflections), which
@@ -26,25 +27,14 @@ enum {
 
 #define N_CONTACT 4             /* ground contact points: two wing tips, two tail fins (trailing edge) */
 
-typedef struct { double a[3][3]; } M3;   /* row-major 3x3 (a struct keeps const-correctness in C99) */
-
-/* Constants derived once from the parameters at fmi2ExitInitializationMode. */
+/* Constants derived once from the parameters at fmi2ExitInitializationMode: the paper's vehicle
+ * (VehicleConst, M3 and the vehicle's parameter rules: vehicle.h, shared with the controller's force
+ * trim), then the features beyond the paper. */
 typedef struct {
-    double m, rho, g;
-    M3 J, Jinv;
-    double Jp_diff;              /* Jpx - Jpn (Eq. 88) */
-    double kf, km;
-    double Bd[3];                /* diag(b, c, b), Eq. 11 */
-    double half_area;            /* S/2: each half wing sees the freestream */
-    double wash[2];              /* (S_wet/2)/(2 Sp): propwash factor of half wing i (Eq. 79) */
-    M3 Phi_fv, Phi_fw, Phi_mv, Phi_mw; /* Eq. 20 */
-    M3 Xf, Xm;                   /* [xi_f x], [xi_m x] (Eq. 95) */
-    double prop_pos[2][3];       /* p_i */
-    double arm[2][3];            /* a_i */
-    double phi;                  /* Eq. 17 */
+    VehicleConst vc;             /* the paper's vehicle: its wrench's constants, m, g, J (vehicle.h) */
     /* Beyond the paper (docs/model.md): each off by default. */
     int act_on;                  /* actuator_dynamics */
-    double tau_omega, tau_delta, rate_max, Jpx;
+    double tau_omega, tau_delta, rate_max;
     double imu[3];               /* IMU position from the CG, body axes */
     int ground_on;               /* ground_contact */
     double ground_d, k_ground, c_ground, mu, v_slip;
@@ -69,6 +59,9 @@ typedef struct {
 /* Returns 0 if the parameters are acceptable; otherwise writes a message naming the parameter and
  * its value into msg and returns non-zero. */
 int model_check(const double *real, const int *integer, char *msg, size_t msg_len);
+
+/* The vehicle parameters out of the variable table's values (by value reference). */
+void model_vehicle_params(const double *real, VehicleParams *vp);
 
 void model_setup(ModelConst *mc, const double *real, const int *integer);
 

@@ -18,7 +18,8 @@ def test_compiler_error_is_reported_and_nothing_is_written(tmp_path: Path) -> No
     src = tmp_path / "src"
     shutil.copytree(ROOT / "fmu_src", src)
     model = src / "model.c"
-    model.write_text(model.read_text().replace("mc->m = real[VR_mass];", "mc->m = real[VR_mass]"))
+    model.write_text(model.read_text().replace("vehicle_setup(&mc->vc, &vp);", "vehicle_setup(&mc->vc, &vp)"))
+    assert "vehicle_setup(&mc->vc, &vp)\n" in model.read_text(), "the injection must find model_setup's call"
     out = tmp_path / "X.fmu"
     proc = run_build("--src", str(src), "--out", str(out))
     assert proc.returncode == 1

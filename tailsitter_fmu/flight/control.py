@@ -67,6 +67,18 @@ class TrimTable:
 
     @staticmethod
     def build(params: Mapping[str, float], n: int = 4000) -> "TrimTable":
+        """The table of a vehicle (memoised per process by the parameter values: a sweep's nominal
+        design builds it once)."""
+        key = (tuple(float(params[k]) for k in PARAMETERS), int(n))
+        table = _TRIM_TABLES.get(key)
+        if table is None:
+            if len(_TRIM_TABLES) >= 64:
+                _TRIM_TABLES.pop(next(iter(_TRIM_TABLES)))
+            table = _TRIM_TABLES[key] = TrimTable._build(params, n)
+        return table
+
+    @staticmethod
+    def _build(params: Mapping[str, float], n: int) -> "TrimTable":
         theta = np.radians(np.linspace(90.0, 0.5, n))
         r = trim(theta, params)
         # the branch connected to hover: walk down from 90 deg while V grows
@@ -74,14 +86,12 @@ class TrimTable:
             need = float(r.omega[0]) if len(r) else float("nan")
             raise ControlDesignError(f"this vehicle cannot hover within its actuator limits: phi-trim at pitch 90 deg "
                                      f"needs omega = {need:.1f} rad/s, omega_max = {params['omega_max']:g} rad/s")
-        idx = [0]
-        for j in range(1, len(r)):
-            if r.point_theta[j] == r.point_theta[idx[-1]]:
-                continue  # second branch at the same theta
-            if r.airspeed[j] <= r.airspeed[idx[-1]] or r.omega[j] > 2.0 * params["omega_max"]:
-                break
-            idx.append(j)
-        ia = np.array(idx)
+        # the first point of each theta (the second branch at the same theta is skipped), while V grows
+        # and omega stays below 2 omega_max
+        first = np.flatnonzero(np.concatenate([[True], r.point_theta[1:] != r.point_theta[:-1]]))
+        stop = (r.airspeed[first[1:]] <= r.airspeed[first[:-1]]) | (r.omega[first[1:]] > 2.0 * params["omega_max"])
+        n_ok = int(np.argmax(stop)) if stop.any() else stop.size
+        ia = first[:n_ok + 1]
         ok = r.within_limits[ia]
         return TrimTable(V=r.airspeed[ia], theta=r.point_theta[ia], omega=r.omega[ia], delta=r.delta[ia],
                          within_limits=ok, v_max=float(r.airspeed[ia][ok].max()))
@@ -133,7 +143,22 @@ def augmented(lin: Linearization) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
+_TRIM_TABLES: dict[tuple, "TrimTable"] = {}
+_GAINS: dict[bytes, np.ndarray] = {}
+
+
 def lqr(lin: Linearization, weights: Weights) -> np.ndarray:
+    """K of the LQR at ``lin`` (memoised per process by A, B and the weights)."""
+    key = hashlib.sha256(lin.A.tobytes() + lin.B.tobytes() + repr(weights).encode()).digest()
+    K = _GAINS.get(key)
+    if K is None:
+        if len(_GAINS) >= 4096:
+            _GAINS.pop(next(iter(_GAINS)))
+        K = _GAINS[key] = _lqr(lin, weights)
+    return K.copy()
+
+
+def _lqr(lin: Linearization, weights: Weights) -> np.ndarray:
     A, B = augmented(lin)
     Q, R = weights.Q(), weights.R()
     try:
