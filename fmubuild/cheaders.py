@@ -14,6 +14,20 @@ def num(x: float) -> str:
     return repr(float(x))
 
 
+def value_attributes(v) -> list[str]:
+    """A variable's start (not for outputs), min and max as modelDescription attributes (FMI 2.0 and
+    3.0 write them alike: Reals shortest round-trip, Integers as integers)."""
+    fmt = num if v.type == "Real" else (lambda x: str(int(x)))
+    out = []
+    if v.start is not None and v.causality != "output":
+        out.append(f'start="{fmt(v.start)}"')
+    if v.min is not None:
+        out.append(f'min="{fmt(v.min)}"')
+    if v.max is not None:
+        out.append(f'max="{fmt(v.max)}"')
+    return out
+
+
 def time_vr(spec: ModelSpec) -> int:
     """Value reference of FMI 3's independent variable `time` (not in the table): just below the integers."""
     vr = spec.integer_vr_base - 1

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr as a
 
-from .cheaders import num
+from .cheaders import num, value_attributes
 from .spec import ModelSpec
 
 ELEMENT_ORDER: tuple[str, ...] = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
@@ -85,12 +85,7 @@ def model_description(spec: ModelSpec, guid: str) -> str:
             t.append(f"displayUnit={a(v.display_unit)}")
         if v.derivative_of:
             t.append(f'derivative="{index[v.derivative_of]}"')
-        if v.start is not None and v.causality != "output":
-            t.append(f'start="{num(v.start) if v.type == "Real" else int(v.start)}"')
-        if v.min is not None:
-            t.append(f'min="{num(v.min) if v.type == "Real" else int(v.min)}"')
-        if v.max is not None:
-            t.append(f'max="{num(v.max) if v.type == "Real" else int(v.max)}"')
+        t += value_attributes(v)
         out.append(f"    <!-- index {i} -->")
         out.append(f'    <ScalarVariable {" ".join(attrs)}>')
         out.append(f'      <{v.type} {" ".join(t)}/>' if t else f"      <{v.type}/>")

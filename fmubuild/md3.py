@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr as a
 
-from .cheaders import num, time_vr
+from .cheaders import time_vr, value_attributes
 from .md2 import default_experiment, header, log_categories, unit_definitions
 from .spec import ModelSpec
 
@@ -62,12 +62,7 @@ def model_description(spec: ModelSpec, token: str) -> str:
             attrs.append(f"declaredType={a(type_name(v.unit, v.display_unit))}")
         if v.derivative_of:
             attrs.append(f'derivative="{by_name[v.derivative_of].vr}"')
-        if v.start is not None and v.causality != "output":
-            attrs.append(f'start="{num(v.start) if v.type == "Real" else int(v.start)}"')
-        if v.min is not None:
-            attrs.append(f'min="{num(v.min) if v.type == "Real" else int(v.min)}"')
-        if v.max is not None:
-            attrs.append(f'max="{num(v.max) if v.type == "Real" else int(v.max)}"')
+        attrs += value_attributes(v)
         out.append(f'    <{TYPE3[v.type]} {" ".join(attrs)}/>')
     out.append("  </ModelVariables>")
 
