@@ -74,7 +74,9 @@ command -v x86_64-w64-mingw32-gcc >/dev/null 2>&1 || need="$need gcc-mingw-w64-x
 { command -v wine64 >/dev/null 2>&1 || [ -x /usr/lib/wine/wine64 ]; } || need="$need wine64"
 command -v qemu-aarch64 >/dev/null 2>&1 || need="$need qemu-user"
 [ -e /usr/aarch64-linux-gnu/lib/ld-linux-aarch64.so.1 ] || need="$need libc6-arm64-cross"
-ls /usr/lib/x86_64-linux-gnu/libclang-*.so.* >/dev/null 2>&1 || need="$need libclang1"
+# (libclang itself, libclang-N.so.N or libclang.so.N: not libclang-cpp, which some images carry alone)
+compgen -G "/usr/lib/*-linux-gnu/libclang-[0-9]*.so.*" >/dev/null || compgen -G "/usr/lib/*-linux-gnu/libclang.so.*" >/dev/null \
+  || need="$need libclang1"
 if [ -n "$need" ]; then
   if [ "${SKIP_APT:-0}" = 1 ]; then
     say "SKIP_APT=1: not installing Debian packages:$need (the tests need them; the demo does not)"
