@@ -145,7 +145,8 @@ def loop_path(dist: Path) -> Path:
 
 
 def build_loop(out: Path, src_dir: Path = SRC, sanitize: bool = False, verbose: bool = True) -> Path:
-    """fmu_src/cosim_loop.c as this machine's shared library (the master of flight/masters.py)."""
+    """fmu_src/cosim_loop.c (the master of flight/masters.py) and fmu_src/sitl_bridge.c (the ArduPilot SITL
+    bridge of sitl/bridge.py) as this machine's shared library."""
     import os
     import tempfile
 
@@ -158,7 +159,7 @@ def build_loop(out: Path, src_dir: Path = SRC, sanitize: bool = False, verbose: 
     try:
         lib = tmp / out.name
         try:
-            compile_library(TARGETS[HOST[0]], [src_dir / "cosim_loop.c"], [src_dir], lib, "tsloop", sanitize,
+            compile_library(TARGETS[HOST[0]], [src_dir / "cosim_loop.c", src_dir / "sitl_bridge.c"], [src_dir], lib, "tsloop", sanitize,
                             [fmi_headers()])
         except ToolchainError as e:
             raise BuildError(str(e)) from None

@@ -14,32 +14,9 @@
  * controller first).  Without a controller (ctl_library NULL) the plant flies the fixed commands
  * `fixed` (the same master for the benchmark's plant-alone run).  Errors: non-zero, a message in
  * r->error naming the call, the time and the FMU's own log line. */
-#if defined(_WIN32) && !defined(__USE_MINGW_ANSI_STDIO)
-#define __USE_MINGW_ANSI_STDIO 1
-#endif
-#include <stdarg.h>
-#include <stddef.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
+#include "loop_fmu.h"
 
-#include "fmi2Functions.h"
-
-#ifdef _WIN32
-#include <windows.h>
-#define TSL_EXPORT __declspec(dllexport)
-typedef HMODULE Library;
-static Library lib_open(const char *path) { return LoadLibraryA(path); }
-static void *lib_sym(Library l, const char *name) { return (void *)(size_t)GetProcAddress(l, name); }
-static void lib_close(Library l) { FreeLibrary(l); }
-#else
-#include <dlfcn.h>
-#define TSL_EXPORT __attribute__((visibility("default")))
-typedef void *Library;
-static Library lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-static void *lib_sym(Library l, const char *name) { return dlsym(l, name); }
-static void lib_close(Library l) { dlclose(l); }
-#endif
+#define TSL_EXPORT LOOP_EXPORT
 
 typedef struct {
     /* the FMUs: binary, GUID, resource location (file URI) and instance name */
@@ -67,39 +44,6 @@ typedef struct {
     size_t rows_done;
 } TslRun;
 
-typedef struct {
-    Library lib;
-    fmi2Component c;
-    const char *what;
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *free_instance;
-    fmi2SetupExperimentTYPE *setup;
-    fmi2EnterInitializationModeTYPE *enter;
-    fmi2ExitInitializationModeTYPE *exit_init;
-    fmi2TerminateTYPE *terminate;
-    fmi2SetRealTYPE *set_real;
-    fmi2GetRealTYPE *get_real;
-    fmi2SetIntegerTYPE *set_integer;
-    fmi2DoStepTYPE *do_step;
-} Fmu;
-
-typedef struct {
-    char last[512];   /* the last error line an FMU logged */
-} LogSink;
-
-static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    (void)category;
-    LogSink *sink = (LogSink *)env;
-    if (!sink || status < fmi2Error || !message) return;
-    char text[480];
-    va_list ap;
-    va_start(ap, message);
-    vsnprintf(text, sizeof text, message, ap);
-    va_end(ap);
-    snprintf(sink->last, sizeof sink->last, "%s: %s", instance ? instance : "?", text);
-}
-
 static int say(TslRun *r, const char *fmt, ...)
 #if defined(__GNUC__) && !defined(_WIN32)
     __attribute__((format(printf, 2, 3)))
@@ -116,28 +60,9 @@ static int say(TslRun *r, const char *fmt, ...) {
 }
 
 static int load(TslRun *r, Fmu *f, const char *path, const char *what) {
-    memset(f, 0, sizeof *f);
-    f->what = what;
-    f->lib = lib_open(path);
-    if (!f->lib) return say(r, "cannot load the %s binary %s", what, path);
-#define SYM(field, name) \
-    if (!(f->field = (name##TYPE *)(size_t)lib_sym(f->lib, #name))) \
-        return say(r, "the %s binary exports no %s", what, #name);
-    SYM(instantiate, fmi2Instantiate) SYM(free_instance, fmi2FreeInstance) SYM(setup, fmi2SetupExperiment)
-    SYM(enter, fmi2EnterInitializationMode) SYM(exit_init, fmi2ExitInitializationMode) SYM(terminate, fmi2Terminate)
-    SYM(set_real, fmi2SetReal) SYM(get_real, fmi2GetReal) SYM(set_integer, fmi2SetInteger) SYM(do_step, fmi2DoStep)
-#undef SYM
+    char err[512];
+    if (fmu_load(f, path, what, err, sizeof err)) return say(r, "%s", err);
     return 0;
-}
-
-static void unload(Fmu *f) {
-    if (f->c) {
-        f->terminate(f->c);
-        f->free_instance(f->c);
-        f->c = NULL;
-    }
-    if (f->lib) lib_close(f->lib);
-    f->lib = NULL;
 }
 
 #define CALL(f, expr, name)                                                                                      \
@@ -153,7 +78,7 @@ TSL_EXPORT int tsl_run(TslRun *r) {
     memset(&ctl, 0, sizeof ctl);
     LogSink sink;
     memset(&sink, 0, sizeof sink);
-    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, &sink};
+    fmi2CallbackFunctions cb = {loop_logger, calloc, free, NULL, &sink};
     int rc = 1;
     double t = r->t0;
     const int with_ctl = r->ctl_library != NULL;
@@ -206,7 +131,7 @@ TSL_EXPORT int tsl_run(TslRun *r) {
     }
     rc = 0;
 done:
-    unload(&ctl);
-    unload(&plant);
+    fmu_unload(&ctl);
+    fmu_unload(&plant);
     return rc;
 }

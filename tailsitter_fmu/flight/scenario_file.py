@@ -319,3 +319,38 @@ def load(name_or_path: str | Path) -> Scenario:
 
 def builtin_names() -> tuple[str, ...]:
     return KINDS
+
+
+ENVIRONMENT_TABLES = ("wind", "turbulence", "parameters")
+
+
+def environment_from_dict(data: Mapping[str, object], source: str = "<settings>", extra: Mapping[str, type] = {}
+                          ) -> tuple[Wind, Turbulence, dict[str, float], dict[str, Any]]:
+    """The [wind], [turbulence] and [parameters] tables of a settings file that is not a scenario (the
+    ArduPilot SITL bridge's, docs/sitl.md), with the scenario file's checks of each, and the tables of
+    ``extra`` (name -> settings dataclass, checked for unknown keys and types; defaults when absent).
+    Initial-state parameters are refused: the caller sets them."""
+    src = source
+    allowed = [*ENVIRONMENT_TABLES, *extra]
+    for k in data:
+        if k not in allowed:
+            raise ScenarioError(f"{src}: unknown table [{k}]{_suggest(k, allowed)}; known tables: "
+                                + ", ".join(f"[{a}]" for a in allowed))
+    wind = _table(src, "wind", data.get("wind", {}), Wind)
+    if not 0 <= wind.speed <= MAX_GUST:
+        raise ScenarioError(f"{src}: [wind] speed = {wind.speed:g} m/s is beyond reason (0 to {MAX_GUST:g} m/s)")
+    _nonneg(src, "[wind] rise", wind.rise)
+    turbulence = _turbulence(src, data["turbulence"]) if "turbulence" in data else Turbulence()
+    _check_turbulence(src, turbulence)
+    pdata = data.get("parameters", {})
+    if not isinstance(pdata, dict):
+        raise ScenarioError(f"{src}: [parameters] must be a table of name = value")
+    for k in pdata:
+        if k in INITIAL_STATE_PARAMETERS:
+            raise ScenarioError(f"{src}: [parameters] {k} is an initial state, which the caller sets")
+    try:
+        overrides = dict(with_overrides({}, pdata))
+    except ParameterError as e:
+        raise ScenarioError(f"{src}: [parameters]: {e}") from None
+    tables = {name: _table(src, name, data.get(name, {}), cls) for name, cls in extra.items()}
+    return wind, turbulence, overrides, tables

@@ -1,0 +1,409 @@
+/* The lockstep bridge between ArduPilot SITL and the TailSitter FMU over ArduPilot's JSON physics
+ * interface (libraries/SITL/examples/JSON/readme.md; its side: libraries/SITL/SIM_JSON.cpp): not
+ * part of any FMU.  tailsitter_fmu/sitl/bridge.py loads it with ctypes (it is built into the host
+ * library dist/loop/<platform>/tsloop.so beside the closed-loop master) and calls tss_serve in
+ * chunks of simulated time; between two chunks Python records, talks MAVLink and watches the flight.
+ *
+ * Per servo packet (UDP, little endian: uint16 magic 18458, uint16 frame_rate, uint32 frame_count,
+ * uint16 pwm[16]; or magic 29569 with pwm[32]):
+ *
+ *   - frame_count == the last one: ArduPilot re-sent a frame whose reply it missed: the same reply
+ *     again, no step;
+ *   - frame_count <  the last one: ArduPilot restarted: the FMU is instantiated afresh (start
+ *     values, t = 0), then the frame is served;
+ *   - otherwise: the mixer turns the PWM of four outputs into omega1 omega2 delta1 delta2
+ *     (input = gain (pwm - zero), clamped to [lo, hi]; a PWM outside [accept_lo, accept_hi] is an
+ *     error), the wind at t is interpolated from the table, one fmi2DoStep(t, 1/frame_rate), and the
+ *     reply is one JSON line of the FMU's sensor outputs at t + 1/frame_rate, sent to the packet's
+ *     sender.
+ *
+ * The JSON is written for ArduPilot's parser (compact: `"key":value`, vectors `[a,b,c]`):
+ *   {"timestamp":t,"imu":{"gyro":[gyro_x,gyro_y,gyro_z],"accel_body":[accel_x,accel_y,accel_z]},
+ *    "position":[pos_n,pos_e,pos_d],"velocity":[vel_n,vel_e,vel_d],
+ *    "quaternion":[quat_w,quat_x,quat_y,quat_z],"airspeed":airspeed}
+ * ArduPilot's body axes (x nose, y right wing, z belly) are the FMU's b1 b2 b3 and its quaternion
+ * (q1 = scalar, body to NED) is the FMU's Hamilton quaternion: no conversion (docs/sitl.md).
+ *
+ * Nothing is allocated per packet; every wait is bounded (tss_serve's timeout and wall limit). */
+#if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
+#define _POSIX_C_SOURCE 200809L
+#endif
+#include "loop_fmu.h"
+
+#include <math.h>
+#include <stdint.h>
+
+#ifdef _WIN32
+#include <winsock2.h>
+#include <ws2tcpip.h>
+typedef SOCKET Socket;
+#define BAD_SOCKET INVALID_SOCKET
+#define close_socket closesocket
+typedef int socklen_t_;
+#else
+#include <arpa/inet.h>
+#include <errno.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+typedef int Socket;
+#define BAD_SOCKET (-1)
+#define close_socket close
+typedef socklen_t socklen_t_;
+#endif
+
+#define TSS_MAGIC16 18458
+#define TSS_MAGIC32 29569
+#define TSS_SIZE16 (8 + 2 * 16)
+#define TSS_SIZE32 (8 + 2 * 32)
+#define TSS_N_SENSORS 17
+#define TSS_N_INPUTS 7
+#define TSS_REPLY_MAX 640
+
+/* tss_serve's results */
+enum { TSS_CHUNK_DONE = 0, TSS_TIMEOUT = 1, TSS_RESTARTED = 2, TSS_WALL = 3, TSS_ERROR = -1 };
+
+typedef struct {
+    /* the FMU: its FMI 2.0 binary, GUID and resource location; start values */
+    const char *library, *guid, *resources;
+    size_t n_real; const unsigned *real_vr; const double *real_value;
+    size_t n_int; const unsigned *int_vr; const int *int_value;
+    const unsigned *input_vr;     /* 7: omega1 omega2 delta1 delta2 wind_n wind_e wind_d */
+    const unsigned *sensor_vr;    /* 17: gyro_x..z accel_x..z pos_n..d vel_n..d quat_w..z airspeed */
+    /* the mixer, per model input omega1 omega2 delta1 delta2 */
+    int channel[4];               /* 0-based servo output */
+    double zero[4], gain[4], lo[4], hi[4];
+    double accept_lo[4], accept_hi[4];
+    /* the wind: rows (wind_n, wind_e, wind_d) at t = k wind_dt, linear in between, held after the last */
+    size_t n_wind; double wind_dt; const double *wind;
+    /* the socket: the address and UDP port to listen on */
+    const char *address; int port;
+    /* recording: every rec_every-th frame, the n_rec values rec_vr (after time) into rec, rec_capacity rows */
+    size_t n_rec; const unsigned *rec_vr; double *rec; size_t rec_capacity; int rec_every;
+} TssConfig;
+
+typedef struct {
+    double t;                     /* simulated time of the FMU */
+    double frame_rate;            /* of the last packet, Hz */
+    uint32_t frame_count;         /* of the last packet */
+    uint64_t packets, steps, repeats, restarts;
+    uint64_t busy_ns;             /* time spent serving packets (received -> reply sent) */
+    size_t rec_rows;              /* rows recorded by the last tss_serve call */
+    uint16_t pwm[32];             /* of the last packet */
+    int n_pwm;
+    double inputs[4];             /* the model inputs of the last packet */
+    char peer[64];                /* address:port of ArduPilot */
+    char error[768];
+} TssStatus;
+
+typedef struct {
+    TssConfig cfg;
+    Fmu fmu;
+    LogSink sink;
+    fmi2CallbackFunctions cb;
+    Socket sock;
+    int started;                  /* a packet was served since the last instantiation */
+    uint64_t frames_since_rec;
+    struct sockaddr_storage peer;
+    socklen_t_ peer_len;
+    char reply[TSS_REPLY_MAX];
+    int reply_len;
+    TssStatus st;
+} Bridge;
+
+static int fail(Bridge *b, const char *fmt, ...)
+#if defined(__GNUC__) && !defined(_WIN32)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static int fail(Bridge *b, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(b->st.error, sizeof b->st.error, fmt, ap);
+    va_end(ap);
+    return TSS_ERROR;
+}
+
+static uint64_t now_ns(void) {
+#ifdef _WIN32
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (uint64_t)((double)c.QuadPart * 1e9 / (double)f.QuadPart);
+#else
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+#endif
+}
+
+/* A fresh instance with the start values, initialised at t = 0 (0, or TSS_ERROR). */
+static int instantiate(Bridge *b) {
+    TssConfig *c = &b->cfg;
+    fmu_free_instance(&b->fmu);
+    b->sink.last[0] = '\0';
+    b->fmu.c = b->fmu.instantiate("TailSitter", fmi2CoSimulation, c->guid, c->resources, &b->cb, fmi2False,
+                                  fmi2False);
+    if (!b->fmu.c) return fail(b, "fmi2Instantiate failed: %s", b->sink.last[0] ? b->sink.last : "no log message");
+#define INIT(expr, name)                                                                                      \
+    if ((expr) > fmi2Warning)                                                                                 \
+        return fail(b, "%s failed: %s", name, b->sink.last[0] ? b->sink.last : "no log message");
+    INIT(b->fmu.setup(b->fmu.c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment")
+    INIT(b->fmu.enter(b->fmu.c), "fmi2EnterInitializationMode")
+    if (c->n_real) INIT(b->fmu.set_real(b->fmu.c, c->real_vr, c->n_real, c->real_value), "fmi2SetReal")
+    if (c->n_int) INIT(b->fmu.set_integer(b->fmu.c, c->int_vr, c->n_int, c->int_value), "fmi2SetInteger")
+    INIT(b->fmu.exit_init(b->fmu.c), "fmi2ExitInitializationMode")
+#undef INIT
+    b->st.t = 0.0;
+    b->started = 0;
+    b->frames_since_rec = 0;
+    return 0;
+}
+
+static void wind_at(const TssConfig *c, double t, double w[3]) {
+    w[0] = w[1] = w[2] = 0.0;
+    if (!c->n_wind) return;
+    double x = c->wind_dt > 0.0 ? t / c->wind_dt : 0.0;
+    if (!(x > 0.0)) x = 0.0;
+    size_t k = (size_t)x;
+    if (k + 1 >= c->n_wind) {
+        memcpy(w, c->wind + 3 * (c->n_wind - 1), 3 * sizeof(double));
+        return;
+    }
+    double f = x - (double)k;
+    for (int i = 0; i < 3; i++) w[i] = (1.0 - f) * c->wind[3 * k + i] + f * c->wind[3 * (k + 1) + i];
+}
+
+static int record(Bridge *b, size_t *rows) {
+    TssConfig *c = &b->cfg;
+    if (!c->n_rec || !c->rec || *rows >= c->rec_capacity) return 0;
+    double *row = c->rec + *rows * (c->n_rec + 1);
+    row[0] = b->st.t;
+    if (b->fmu.get_real(b->fmu.c, c->rec_vr, c->n_rec, row + 1) > fmi2Warning)
+        return fail(b, "fmi2GetReal of the recorded variables failed at t = %.6f s: %s", b->st.t, b->sink.last);
+    (*rows)++;
+    return 0;
+}
+
+static int format_reply(Bridge *b, const double *y) {
+    int n = snprintf(b->reply, sizeof b->reply,
+                     "{\"timestamp\":%.9f,\"imu\":{\"gyro\":[%.9g,%.9g,%.9g],\"accel_body\":[%.9g,%.9g,%.9g]},"
+                     "\"position\":[%.9g,%.9g,%.9g],\"velocity\":[%.9g,%.9g,%.9g],"
+                     "\"quaternion\":[%.9g,%.9g,%.9g,%.9g],\"airspeed\":%.9g}\n",
+                     b->st.t, y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11], y[12], y[13],
+                     y[14], y[15], y[16]);
+    if (n <= 0 || n >= (int)sizeof b->reply) return fail(b, "the JSON reply does not fit in %d bytes", TSS_REPLY_MAX);
+    b->reply_len = n;
+    return 0;
+}
+
+static int send_reply(Bridge *b) {
+    int sent = (int)sendto(b->sock, b->reply, (size_t)b->reply_len, 0, (const struct sockaddr *)&b->peer, b->peer_len);
+    if (sent != b->reply_len) return fail(b, "sending the JSON reply to %s failed", b->st.peer);
+    return 0;
+}
+
+static void describe_peer(Bridge *b) {
+    char host[48] = "?";
+    int port = 0;
+    if (b->peer.ss_family == AF_INET) {
+        const struct sockaddr_in *a = (const struct sockaddr_in *)&b->peer;
+        inet_ntop(AF_INET, &a->sin_addr, host, sizeof host);
+        port = ntohs(a->sin_port);
+    } else if (b->peer.ss_family == AF_INET6) {
+        const struct sockaddr_in6 *a = (const struct sockaddr_in6 *)&b->peer;
+        inet_ntop(AF_INET6, &a->sin6_addr, host, sizeof host);
+        port = ntohs(a->sin6_port);
+    }
+    snprintf(b->st.peer, sizeof b->st.peer, "%s:%d", host, port);
+}
+
+/* One packet of n bytes: 0 (served), TSS_RESTARTED (served after a restart) or TSS_ERROR. */
+static int serve_packet(Bridge *b, const unsigned char *p, int n, size_t *rows) {
+    TssConfig *c = &b->cfg;
+    unsigned magic = (unsigned)p[0] | ((unsigned)p[1] << 8);
+    int n_pwm = 0;
+    if (n >= 2 && magic == TSS_MAGIC16 && n == TSS_SIZE16) n_pwm = 16;
+    else if (n >= 2 && magic == TSS_MAGIC32 && n == TSS_SIZE32) n_pwm = 32;
+    else {
+        describe_peer(b);
+        return fail(b, "a packet of %d bytes with magic %u from %s is not an ArduPilot JSON servo packet (%d bytes "
+                    "with magic %d, or %d bytes with magic %d)", n, n >= 2 ? magic : 0u, b->st.peer, TSS_SIZE16,
+                    TSS_MAGIC16, TSS_SIZE32, TSS_MAGIC32);
+    }
+    unsigned rate = (unsigned)p[2] | ((unsigned)p[3] << 8);
+    uint32_t count = (uint32_t)p[4] | ((uint32_t)p[5] << 8) | ((uint32_t)p[6] << 16) | ((uint32_t)p[7] << 24);
+    if (rate == 0) return fail(b, "servo packet %lu from %s has frame rate 0", (unsigned long)count, b->st.peer);
+    int restarted = 0;
+    if (b->started && count == b->st.frame_count) {   /* a repeat: the same reply, no step */
+        b->st.repeats++;
+        return send_reply(b);
+    }
+    if (b->started && count < b->st.frame_count) {    /* ArduPilot restarted */
+        describe_peer(b);
+        if (instantiate(b)) return TSS_ERROR;
+        b->st.restarts++;
+        restarted = 1;
+    }
+    uint16_t pwm[32];
+    for (int i = 0; i < n_pwm; i++) pwm[i] = (uint16_t)(p[8 + 2 * i] | (p[9 + 2 * i] << 8));
+    double u[TSS_N_INPUTS];
+    for (int i = 0; i < 4; i++) {
+        int ch = c->channel[i];
+        if (ch >= n_pwm) return fail(b, "the mixer reads servo output %d, the packets carry %d", ch + 1, n_pwm);
+        double v = (double)pwm[ch];
+        if (v < c->accept_lo[i] || v > c->accept_hi[i])
+            return fail(b, "servo output %d (SERVO%d) = %u us at t = %.3f s is outside the mixer's accepted range "
+                        "%g..%g us", ch + 1, ch + 1, (unsigned)pwm[ch], b->st.t, c->accept_lo[i], c->accept_hi[i]);
+        double x = c->gain[i] * (v - c->zero[i]);
+        u[i] = x < c->lo[i] ? c->lo[i] : (x > c->hi[i] ? c->hi[i] : x);
+    }
+    double dt = 1.0 / (double)rate;
+    wind_at(c, b->st.t, u + 4);
+    if (b->fmu.set_real(b->fmu.c, c->input_vr, TSS_N_INPUTS, u) > fmi2Warning)
+        return fail(b, "fmi2SetReal of the inputs failed at t = %.6f s: %s", b->st.t, b->sink.last);
+    if (b->fmu.do_step(b->fmu.c, b->st.t, dt, fmi2True) > fmi2Warning)
+        return fail(b, "fmi2DoStep(t = %.6f s, h = %g s) failed: %s", b->st.t, dt,
+                    b->sink.last[0] ? b->sink.last : "no log message");
+    b->st.steps++;
+    b->st.t += dt;
+    double y[TSS_N_SENSORS];
+    if (b->fmu.get_real(b->fmu.c, c->sensor_vr, TSS_N_SENSORS, y) > fmi2Warning)
+        return fail(b, "fmi2GetReal of the sensors failed at t = %.6f s: %s", b->st.t, b->sink.last);
+    for (int i = 0; i < TSS_N_SENSORS; i++)
+        if (!isfinite(y[i])) return fail(b, "sensor output %d is not finite at t = %.6f s", i, b->st.t);
+    if (format_reply(b, y) || send_reply(b)) return TSS_ERROR;
+    b->started = 1;
+    b->st.frame_count = count;
+    b->st.frame_rate = (double)rate;
+    memcpy(b->st.pwm, pwm, (size_t)n_pwm * sizeof pwm[0]);
+    b->st.n_pwm = n_pwm;
+    memcpy(b->st.inputs, u, sizeof b->st.inputs);
+    if (++b->frames_since_rec >= (uint64_t)(c->rec_every > 0 ? c->rec_every : 1)) {
+        b->frames_since_rec = 0;
+        if (record(b, rows)) return TSS_ERROR;
+    }
+    return restarted ? TSS_RESTARTED : 0;
+}
+
+LOOP_EXPORT void tss_close(Bridge *b);
+
+/* Loads the FMU, instantiates it, binds the socket: the bridge, or NULL with the reason in err. */
+LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
+    Bridge *b = (Bridge *)calloc(1, sizeof *b);
+    if (!b) {
+        snprintf(err, err_len, "out of memory");
+        return NULL;
+    }
+    b->cfg = *cfg;
+    b->sock = BAD_SOCKET;
+    b->cb.logger = loop_logger;
+    b->cb.allocateMemory = calloc;
+    b->cb.freeMemory = free;
+    b->cb.componentEnvironment = &b->sink;
+    for (int i = 0; i < 4; i++) {
+        if (cfg->channel[i] < 0 || cfg->channel[i] >= 32) {
+            snprintf(err, err_len, "mixer channel %d is not a servo output 1..32", cfg->channel[i] + 1);
+            tss_close(b);
+            return NULL;
+        }
+    }
+    if (fmu_load(&b->fmu, cfg->library, "TailSitter", err, err_len)) {
+        tss_close(b);
+        return NULL;
+    }
+    if (instantiate(b)) {
+        snprintf(err, err_len, "%s", b->st.error);
+        tss_close(b);
+        return NULL;
+    }
+#ifdef _WIN32
+    WSADATA wsa;
+    if (WSAStartup(MAKEWORD(2, 2), &wsa) != 0) {
+        snprintf(err, err_len, "WSAStartup failed");
+        tss_close(b);
+        return NULL;
+    }
+#endif
+    struct sockaddr_in a;
+    memset(&a, 0, sizeof a);
+    a.sin_family = AF_INET;
+    a.sin_port = htons((unsigned short)cfg->port);
+    if (inet_pton(AF_INET, cfg->address, &a.sin_addr) != 1) {
+        snprintf(err, err_len, "%s is not an IPv4 address", cfg->address);
+        tss_close(b);
+        return NULL;
+    }
+    b->sock = socket(AF_INET, SOCK_DGRAM, 0);
+    if (b->sock == BAD_SOCKET || bind(b->sock, (struct sockaddr *)&a, sizeof a) != 0) {
+        snprintf(err, err_len, "cannot listen on UDP %s:%d: %s", cfg->address, cfg->port,
+#ifdef _WIN32
+                 "bind failed (is another bridge or simulator using it?)"
+#else
+                 strerror(errno)
+#endif
+        );
+        tss_close(b);
+        return NULL;
+    }
+    return b;
+}
+
+/* Serves packets until the FMU's time reaches t_until (TSS_CHUNK_DONE), no packet came for
+ * timeout_s (TSS_TIMEOUT), ArduPilot restarted (TSS_RESTARTED, after serving the first frame),
+ * wall_s of wall time passed (TSS_WALL), or an error (TSS_ERROR, st.error).  Recorded rows start at
+ * the beginning of cfg.rec on every call (st.rec_rows). */
+LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wall_s, TssStatus *out) {
+    unsigned char buf[256];
+    size_t rows = 0;
+    int rc = TSS_CHUNK_DONE;
+    uint64_t start = now_ns();
+    uint64_t wall_end = start + (uint64_t)(wall_s > 0 ? wall_s * 1e9 : 0);
+    b->st.error[0] = '\0';
+    while (b->st.t < t_until - 1e-12) {
+        if (b->cfg.n_rec && rows >= b->cfg.rec_capacity) break;   /* the chunk's rows are full */
+        uint64_t t0 = now_ns();
+        if (wall_s > 0 && t0 >= wall_end) { rc = TSS_WALL; break; }
+        double wait_s = timeout_s;
+        if (wall_s > 0 && (double)(wall_end - t0) * 1e-9 < wait_s) wait_s = (double)(wall_end - t0) * 1e-9;
+        int ms = (int)ceil(wait_s * 1000.0);
+#ifdef _WIN32
+        WSAPOLLFD pfd = {b->sock, POLLRDNORM, 0};
+        int ready = WSAPoll(&pfd, 1, ms);
+#else
+        struct pollfd pfd = {b->sock, POLLIN, 0};
+        int ready = poll(&pfd, 1, ms);
+        if (ready < 0 && errno == EINTR) continue;
+#endif
+        if (ready < 0) { rc = fail(b, "waiting for ArduPilot's servo packets failed"); break; }
+        if (ready == 0) {
+            if (wall_s > 0 && now_ns() >= wall_end) { rc = TSS_WALL; break; }
+            rc = TSS_TIMEOUT;
+            break;
+        }
+        b->peer_len = (socklen_t_)sizeof b->peer;
+        int n = (int)recvfrom(b->sock, (char *)buf, sizeof buf, 0, (struct sockaddr *)&b->peer, &b->peer_len);
+        uint64_t t1 = now_ns();
+        if (n < 0) { rc = fail(b, "receiving a servo packet failed"); break; }
+        if (!b->st.packets++) describe_peer(b);
+        int r = serve_packet(b, buf, n, &rows);
+        b->st.busy_ns += now_ns() - t1;
+        if (r == TSS_ERROR) { rc = TSS_ERROR; break; }
+        if (r == TSS_RESTARTED) { rc = TSS_RESTARTED; break; }
+    }
+    b->st.rec_rows = rows;
+    if (out) *out = b->st;
+    return rc;
+}
+
+LOOP_EXPORT void tss_close(Bridge *b) {
+    if (!b) return;
+    if (b->sock != BAD_SOCKET) close_socket(b->sock);
+#ifdef _WIN32
+    WSACleanup();
+#endif
+    fmu_unload(&b->fmu);
+    free(b);
+}

@@ -1,0 +1,163 @@
+"""The ArduPlane SITL process: where its binary is, how it is started, its ports, how it is stopped.
+
+ArduPlane built for the ``sitl`` board (``./waf configure --board sitl && ./waf plane``) runs as
+``arduplane --model JSON:<bridge address> --speedup S --defaults a.parm,b.parm -I N --home
+LAT,LON,ALT,HDG -w`` in a scratch directory (it writes eeprom.bin, logs/ and terrain/ there).  It
+waits for a MAVLink client on TCP 5760 + 10 N before it runs, then sends its servo packets to UDP
+9002 + 10 N of the bridge.  While it waits for a reply it ignores SIGTERM: :meth:`ArduPilot.stop`
+sends SIGTERM, gives it a moment, then SIGKILLs its whole process group, so nothing is left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ENV_BINARY = "TAILSITTER_ARDUPLANE"  # the user's ArduPlane SITL binary, when --ardupilot is not given
+# where this project's machines keep the ArduPlane V4.5.7 SITL build (tests and CI use it): shared/ardupilot/
+# beside the checkout
+SHARED_BINARY = Path(__file__).resolve().parents[2].parent / "shared" / "ardupilot" / "arduplane"
+MAVLINK_PORT = 5760
+JSON_PORT = 9002
+PORTS_PER_INSTANCE = 10
+
+
+class ArduPilotError(RuntimeError):
+    """ArduPilot cannot be found, started, or stopped responding; the message says which and why."""
+
+
+def find_binary(path: str | Path | None = None) -> Path:
+    """The ArduPlane SITL binary: ``path``, else $TAILSITTER_ARDUPLANE, else ``arduplane`` on PATH,
+    else the shared build beside this checkout (ArduPilotError naming where it looked)."""
+    tried: list[str] = []
+    for cand, why in ((path, "--ardupilot"), (os.environ.get(ENV_BINARY), f"${ENV_BINARY}")):
+        if cand:
+            p = Path(cand).expanduser()
+            if p.is_dir():
+                for sub in ("arduplane", "build/sitl/bin/arduplane"):
+                    if (p / sub).is_file():
+                        p = p / sub
+                        break
+            if not p.is_file():
+                raise ArduPilotError(f"{why} = {str(cand)!r}: no such file (give the ArduPlane SITL binary, e.g. "
+                                     "ardupilot/build/sitl/bin/arduplane)")
+            if not os.access(p, os.X_OK):
+                raise ArduPilotError(f"{why} = {str(p)!r} is not executable")
+            return p.resolve()
+    on_path = shutil.which("arduplane")
+    if on_path:
+        return Path(on_path).resolve()
+    tried.append("arduplane on PATH")
+    if SHARED_BINARY.is_file() and os.access(SHARED_BINARY, os.X_OK):
+        return SHARED_BINARY
+    tried.append(str(SHARED_BINARY))
+    raise ArduPilotError("no ArduPlane SITL binary found (looked at " + ", ".join(tried) + "): build ArduPilot's "
+                         "ArduPlane for SITL (./waf configure --board sitl && ./waf plane) and pass --ardupilot "
+                         f"build/sitl/bin/arduplane, or set ${ENV_BINARY}")
+
+
+@dataclass(frozen=True)
+class Home:
+    lat: float = 43.565   # deg (Toulouse, ISAE-SUPAERO: the MAVion's home)
+    lon: float = 1.475    # deg
+    alt: float = 150.0    # m above mean sea level
+    heading: float = 0.0  # deg
+
+    def arg(self) -> str:
+        return f"{self.lat:.7f},{self.lon:.7f},{self.alt:g},{self.heading:g}"
+
+
+def ports(instance: int) -> tuple[int, int]:
+    """(MAVLink TCP port, JSON UDP port) of SITL instance ``-I instance``."""
+    return MAVLINK_PORT + PORTS_PER_INSTANCE * instance, JSON_PORT + PORTS_PER_INSTANCE * instance
+
+
+@dataclass
+class ArduPilot:
+    """One ArduPlane SITL process (start it with :meth:`start`; always :meth:`stop` it)."""
+
+    binary: Path
+    workdir: Path
+    defaults: tuple[Path, ...]
+    instance: int = 0
+    speedup: float = 100.0
+    home: Home = field(default_factory=Home)
+    bridge_address: str = "127.0.0.1"
+    proc: subprocess.Popen | None = None
+
+    @property
+    def mavlink_port(self) -> int:
+        return ports(self.instance)[0]
+
+    @property
+    def json_port(self) -> int:
+        return ports(self.instance)[1]
+
+    @property
+    def console(self) -> Path:
+        return self.workdir / "arduplane.log"
+
+    def command(self) -> list[str]:
+        return [str(self.binary), "--model", f"JSON:{self.bridge_address}", "--speedup", f"{self.speedup:g}",
+                "--defaults", ",".join(str(d) for d in self.defaults), "-I", str(self.instance),
+                "--home", self.home.arg(), "-w"]
+
+    def start(self) -> None:
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        out = open(self.console, "wb")
+        try:
+            self.proc = subprocess.Popen(self.command(), cwd=self.workdir, stdin=subprocess.DEVNULL, stdout=out,
+                                         stderr=subprocess.STDOUT, start_new_session=sys.platform != "win32")
+        except OSError as e:
+            raise ArduPilotError(f"cannot start {self.binary}: {e.strerror}") from None
+        finally:
+            out.close()
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def tail(self, lines: int = 8) -> str:
+        """The last lines ArduPilot printed (for error messages)."""
+        try:
+            text = self.console.read_text(errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.strip().splitlines()[-lines:])
+
+    def died(self) -> str:
+        """Why the process is gone (its exit status and last output)."""
+        code = self.proc.returncode if self.proc is not None else None
+        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
+        tail = self.tail()
+        return f"ArduPilot ({self.binary.name}) stopped ({how})" + (f"; it printed:\n{tail}" if tail else "")
+
+    def stop(self, grace: float = 1.0) -> None:
+        """SIGTERM, then (after ``grace`` s) SIGKILL of the process group; waits for it."""
+        p = self.proc
+        if p is None or p.poll() is not None:
+            return
+        try:
+            if sys.platform == "win32":
+                p.terminate()
+            else:
+                os.killpg(p.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            return
+        deadline = time.monotonic() + grace
+        while time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.02)
+        if p.poll() is None:
+            try:
+                if sys.platform == "win32":
+                    p.kill()
+                else:
+                    os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait(timeout=10)

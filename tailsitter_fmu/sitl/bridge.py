@@ -1,0 +1,208 @@
+"""The compiled lockstep bridge between ArduPilot SITL and the TailSitter FMU (fmu_src/sitl_bridge.c,
+in the host library ``tsloop`` that ``fmu.loop_library()`` finds), driven from Python in chunks.
+
+Each :meth:`Bridge.serve` call hands the C loop a chunk of simulated time: it answers every servo
+packet in C (PWM to inputs by the mixer, one fmi2DoStep of 1/frame_rate, one JSON reply of the FMU's
+sensor outputs) with the GIL released, and returns the rows it recorded, so that Python can talk
+MAVLink, write the live view and watch the flight between chunks.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+import enum
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..simulation import Unpacked, resource_uri
+from ..variables import BY_NAME, INPUTS, OUTPUTS
+from .mixer import Mixer
+
+U = C.c_uint
+D = C.c_double
+
+# the order of the JSON reply (fmu_src/sitl_bridge.c, format_reply)
+SENSORS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "pos_n", "pos_e", "pos_d",
+           "vel_n", "vel_e", "vel_d", "quat_w", "quat_x", "quat_y", "quat_z", "airspeed")
+BRIDGE_INPUTS = ("omega1", "omega2", "delta1", "delta2", "wind_n", "wind_e", "wind_d")
+# what a flight records: every output and input of the FMU (the columns of a result CSV)
+RECORDED = tuple(OUTPUTS) + tuple(INPUTS)
+
+
+class BridgeError(RuntimeError):
+    """The bridge stopped: the message says why (a bad packet, a PWM out of range, an FMU error...)."""
+
+
+class Served(enum.IntEnum):
+    CHUNK_DONE = 0
+    TIMEOUT = 1
+    RESTARTED = 2
+    WALL = 3
+    ERROR = -1
+
+
+class TssConfig(C.Structure):
+    """TssConfig of fmu_src/sitl_bridge.c, field for field."""
+
+    _fields_ = [
+        ("library", C.c_char_p), ("guid", C.c_char_p), ("resources", C.c_char_p),
+        ("n_real", C.c_size_t), ("real_vr", C.POINTER(U)), ("real_value", C.POINTER(D)),
+        ("n_int", C.c_size_t), ("int_vr", C.POINTER(U)), ("int_value", C.POINTER(C.c_int)),
+        ("input_vr", C.POINTER(U)), ("sensor_vr", C.POINTER(U)),
+        ("channel", C.c_int * 4), ("zero", D * 4), ("gain", D * 4), ("lo", D * 4), ("hi", D * 4),
+        ("accept_lo", D * 4), ("accept_hi", D * 4),
+        ("n_wind", C.c_size_t), ("wind_dt", D), ("wind", C.POINTER(D)),
+        ("address", C.c_char_p), ("port", C.c_int),
+        ("n_rec", C.c_size_t), ("rec_vr", C.POINTER(U)), ("rec", C.POINTER(D)), ("rec_capacity", C.c_size_t),
+        ("rec_every", C.c_int),
+    ]
+
+
+class TssStatus(C.Structure):
+    """TssStatus of fmu_src/sitl_bridge.c, field for field."""
+
+    _fields_ = [
+        ("t", D), ("frame_rate", D), ("frame_count", C.c_uint32),
+        ("packets", C.c_uint64), ("steps", C.c_uint64), ("repeats", C.c_uint64), ("restarts", C.c_uint64),
+        ("busy_ns", C.c_uint64), ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
+        ("inputs", D * 4), ("peer", C.c_char * 64), ("error", C.c_char * 768),
+    ]
+
+
+_LIBS: dict[str, C.CDLL] = {}
+
+
+def _library(path: Path) -> C.CDLL:
+    key = str(path)
+    if key not in _LIBS:
+        lib = C.CDLL(key)
+        try:
+            lib.tss_open.argtypes = [C.POINTER(TssConfig), C.c_char_p, C.c_size_t]
+        except AttributeError:
+            raise BridgeError(f"{path} has no SITL bridge (tss_open): rebuild it (python build.py --model loop)") from None
+        lib.tss_open.restype = C.c_void_p
+        lib.tss_serve.argtypes = [C.c_void_p, D, D, D, C.POINTER(TssStatus)]
+        lib.tss_serve.restype = C.c_int
+        lib.tss_close.argtypes = [C.c_void_p]
+        lib.tss_close.restype = None
+        _LIBS[key] = lib
+    return _LIBS[key]
+
+
+@dataclass(frozen=True)
+class Wind:
+    """The wind of a flight: rows (wind_n, wind_e, wind_d) at t = k dt, m/s (held after the last)."""
+
+    table: np.ndarray
+    dt: float
+
+    @staticmethod
+    def calm() -> "Wind":
+        return Wind(np.zeros((1, 3)), 1.0)
+
+
+@dataclass
+class Status:
+    t: float
+    frame_rate: float
+    frame_count: int
+    packets: int
+    steps: int
+    repeats: int
+    restarts: int
+    busy_s: float
+    pwm: tuple[int, ...]
+    inputs: tuple[float, float, float, float]
+    peer: str
+
+
+class Bridge:
+    """One bridge: the FMU instantiated with ``start`` values, a UDP socket on ``address:port``.
+
+    ``record_every``: a row of every output and input (:data:`RECORDED`) each that many frames."""
+
+    def __init__(self, fmu: Unpacked, loop_library: Path, mixer: Mixer, start: Mapping[str, float],
+                 wind: Wind, port: int = 9002, address: str = "127.0.0.1", record_every: int = 12,
+                 chunk_rows: int = 4096) -> None:
+        from ..flight.masters import binary
+
+        self._lib = _library(loop_library)
+        self.mixer = mixer
+        self._keep: list[object] = []
+        vr = fmu.vr
+        reals = {k: float(v) for k, v in start.items() if BY_NAME[k].type == "Real"}
+        ints = {k: int(v) for k, v in start.items() if BY_NAME[k].type == "Integer"}
+        self.record_names = RECORDED
+        self.rows = np.zeros((chunk_rows, len(RECORDED) + 1))
+        self._wind = np.ascontiguousarray(wind.table, dtype=float)
+        cfg = TssConfig()
+        cfg.library = str(binary(fmu)).encode()
+        cfg.guid = fmu.guid.encode()
+        cfg.resources = resource_uri(Path(fmu.directory) / "resources").encode()
+        cfg.n_real, cfg.real_vr, cfg.real_value = len(reals), self._u([vr[k] for k in reals]), self._d(list(reals.values()))
+        cfg.n_int, cfg.int_vr = len(ints), self._u([vr[k] for k in ints])
+        cfg.int_value = self._arr(C.c_int, list(ints.values()))
+        cfg.input_vr = self._u([vr[k] for k in BRIDGE_INPUTS])
+        cfg.sensor_vr = self._u([vr[k] for k in SENSORS])
+        for i, ch in enumerate(mixer.channels):
+            cfg.channel[i] = ch.servo - 1
+            cfg.zero[i], cfg.gain[i], cfg.lo[i], cfg.hi[i] = ch.zero, ch.gain, ch.lo, ch.hi
+            cfg.accept_lo[i], cfg.accept_hi[i] = ch.accept_lo, ch.accept_hi
+        cfg.n_wind, cfg.wind_dt = self._wind.shape[0], float(wind.dt)
+        cfg.wind = self._wind.ctypes.data_as(C.POINTER(D))
+        cfg.address, cfg.port = address.encode(), int(port)
+        cfg.n_rec, cfg.rec_vr = len(RECORDED), self._u([vr[k] for k in RECORDED])
+        cfg.rec, cfg.rec_capacity = self.rows.ctypes.data_as(C.POINTER(D)), chunk_rows
+        cfg.rec_every = max(1, int(record_every))
+        self._cfg = cfg
+        err = C.create_string_buffer(768)
+        self._h = self._lib.tss_open(C.byref(cfg), err, len(err))
+        if not self._h:
+            raise BridgeError(err.value.decode(errors="replace"))
+        self._st = TssStatus()
+
+    def _arr(self, ctype, xs: Sequence) -> C.Array:
+        a = (ctype * max(len(xs), 1))(*xs)
+        self._keep.append(a)
+        return a
+
+    def _u(self, xs: Sequence[int]) -> C.Array:
+        return self._arr(U, xs)
+
+    def _d(self, xs: Sequence[float]) -> C.Array:
+        return self._arr(D, xs)
+
+    def serve(self, t_until: float, timeout: float, wall: float = 0.0) -> tuple[Served, np.ndarray]:
+        """Serve packets until the FMU reaches ``t_until`` s, no packet came for ``timeout`` s, ArduPilot
+        restarted, or ``wall`` s of wall time passed (0: no limit).  Returns the outcome and the rows
+        recorded meanwhile (a copy: time, then :data:`RECORDED`).  BridgeError on an error."""
+        if self._h is None:
+            raise BridgeError("the bridge is closed")
+        rc = Served(self._lib.tss_serve(self._h, float(t_until), float(timeout), float(wall), C.byref(self._st)))
+        rows = self.rows[: self._st.rec_rows].copy()
+        if rc is Served.ERROR:
+            raise BridgeError(self._st.error.decode(errors="replace"))
+        return rc, rows
+
+    @property
+    def status(self) -> Status:
+        s = self._st
+        return Status(s.t, s.frame_rate, s.frame_count, s.packets, s.steps, s.repeats, s.restarts, s.busy_ns * 1e-9,
+                      tuple(s.pwm[: s.n_pwm]), tuple(s.inputs), s.peer.decode(errors="replace"))
+
+    def close(self) -> None:
+        if getattr(self, "_h", None):
+            self._lib.tss_close(self._h)
+        self._h = None
+
+    def __enter__(self) -> "Bridge":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        self.close()

@@ -1,0 +1,215 @@
+"""ArduPilot over MAVLink (pymavlink): connect, read its state, upload a mission, arm, change mode.
+
+A :class:`Link` keeps one TCP connection to ArduPilot's SERIAL0 and a reader thread that folds every
+message into :class:`VehicleState` (flight mode, armed, VTOL and landed state, mission item, status
+texts).  Every wait is bounded twice: in simulated seconds (``clock``, the bridge's FMU time: the
+autopilot's time) and in wall seconds, and says what it waited for when it gives up.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from pymavlink import mavutil
+
+mavlink = mavutil.mavlink
+
+# ArduPlane's custom modes (ArduPlane/mode.h)
+PLANE_MODES: dict[int, str] = {
+    0: "MANUAL", 1: "CIRCLE", 2: "STABILIZE", 3: "TRAINING", 4: "ACRO", 5: "FBWA", 6: "FBWB", 7: "CRUISE",
+    8: "AUTOTUNE", 10: "AUTO", 11: "RTL", 12: "LOITER", 13: "TAKEOFF", 14: "AVOID_ADSB", 15: "GUIDED",
+    17: "QSTABILIZE", 18: "QHOVER", 19: "QLOITER", 20: "QLAND", 21: "QRTL", 22: "QAUTOTUNE", 23: "QACRO",
+    24: "THERMAL", 25: "LOITERALTQLAND",
+}
+MODE_NUMBERS = {v: k for k, v in PLANE_MODES.items()}
+
+
+class LinkError(RuntimeError):
+    """MAVLink with ArduPilot failed or timed out; the message says what was waited for."""
+
+
+@dataclass
+class VehicleState:
+    heartbeats: int = 0
+    mode: int = -1
+    armed: bool = False
+    vtol_state: int = 0        # MAV_VTOL_STATE
+    landed_state: int = 0      # MAV_LANDED_STATE
+    mission_seq: int = -1
+    mission_reached: int = -1
+    gps_fix: int = 0
+    prearm_ok: bool = False
+    texts: list[tuple[float, str]] = field(default_factory=list)   # (simulated time, STATUSTEXT)
+
+    @property
+    def mode_name(self) -> str:
+        return PLANE_MODES.get(self.mode, str(self.mode))
+
+
+class Link:
+    """One MAVLink connection to ArduPilot (tcp:127.0.0.1:port) with a reader thread."""
+
+    def __init__(self, port: int, clock: Callable[[], float], alive: Callable[[], bool],
+                 connect_timeout: float = 30.0, host: str = "127.0.0.1") -> None:
+        self.clock = clock          # simulated time, s
+        self.alive = alive          # is ArduPilot still running?
+        self.state = VehicleState()
+        self._cond = threading.Condition()
+        self._acks: dict[int, int] = {}
+        self._mission: list = []
+        self._stop = threading.Event()
+        delay = 0.05
+        with contextlib.redirect_stdout(io.StringIO()):   # pymavlink prints every refused attempt
+            try:
+                self.conn = mavutil.mavlink_connection(f"tcp:{host}:{port}", source_system=255,
+                                                       retries=max(1, int(connect_timeout / delay)),
+                                                       reconnect_delay=delay)
+            except OSError as e:
+                raise LinkError(f"no MAVLink connection to ArduPilot on tcp:{host}:{port} within "
+                                f"{connect_timeout:g} s ({e})") from None
+        self.closed_by_peer = False
+        self.conn.handle_eof = self.conn.handle_disconnect = self._peer_closed   # (pymavlink prints, reconnects)
+        self._thread = threading.Thread(target=self._read, name="mavlink-reader", daemon=True)
+        self._thread.start()
+
+    # --- reading -----------------------------------------------------------------------------------
+    def _peer_closed(self) -> None:
+        self.closed_by_peer = True
+        raise ConnectionError("ArduPilot closed the MAVLink connection")
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            try:
+                m = self.conn.recv_match(blocking=True, timeout=0.1)
+            except (OSError, ValueError):
+                if self._stop.is_set() or self.closed_by_peer:
+                    with self._cond:
+                        self._cond.notify_all()
+                    return
+                time.sleep(0.05)
+                continue
+            if m is None:
+                continue
+            self._fold(m)
+
+    def _fold(self, m) -> None:
+        kind = m.get_type()
+        s = self.state
+        with self._cond:
+            if kind == "HEARTBEAT" and m.get_srcSystem() == 1 and m.get_srcComponent() == 1 \
+                    and m.type != mavlink.MAV_TYPE_GCS:
+                s.heartbeats += 1
+                s.mode = m.custom_mode
+                s.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            elif kind == "EXTENDED_SYS_STATE":
+                s.vtol_state, s.landed_state = m.vtol_state, m.landed_state
+            elif kind == "STATUSTEXT":
+                s.texts.append((self.clock(), m.text))
+            elif kind == "COMMAND_ACK":
+                self._acks[m.command] = m.result
+            elif kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
+                self._mission.append(m)
+            elif kind == "MISSION_CURRENT":
+                s.mission_seq = m.seq
+            elif kind == "MISSION_ITEM_REACHED":
+                s.mission_reached = m.seq
+            elif kind == "GPS_RAW_INT":
+                s.gps_fix = m.fix_type
+            elif kind == "SYS_STATUS":
+                bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+                s.prearm_ok = bool(m.onboard_control_sensors_health & bit) if m.onboard_control_sensors_present & bit \
+                    else s.prearm_ok
+            else:
+                return
+            self._cond.notify_all()
+
+    def wait(self, predicate: Callable[[VehicleState], bool], what: str, sim_timeout: float,
+             wall_timeout: float | None = None) -> None:
+        """Until ``predicate(state)``; LinkError naming ``what`` after ``sim_timeout`` simulated seconds,
+        ``wall_timeout`` wall seconds (default: as many as simulated, plus 30), or if ArduPilot stops."""
+        t_end = self.clock() + sim_timeout
+        wall = sim_timeout + 30.0 if wall_timeout is None else wall_timeout
+        wall_end = time.monotonic() + wall
+        with self._cond:
+            while not predicate(self.state):
+                if not self.alive() or self.closed_by_peer:
+                    raise LinkError(f"ArduPilot stopped while waiting for {what}")
+                if self.clock() > t_end:
+                    raise LinkError(f"timed out after {sim_timeout:g} s (simulated) waiting for {what}"
+                                    + self._last_texts())
+                if time.monotonic() > wall_end:
+                    raise LinkError(f"timed out after {wall:g} s (wall clock) waiting for {what}" + self._last_texts())
+                self._cond.wait(0.05)
+
+    def _last_texts(self, n: int = 4) -> str:
+        texts = [t for _, t in self.state.texts[-n:]]
+        return ("; ArduPilot said: " + " | ".join(texts)) if texts else ""
+
+    # --- commands ------------------------------------------------------------------------------------
+    def command(self, cmd: int, params: Sequence[float] = (), what: str = "", sim_timeout: float = 10.0) -> None:
+        """COMMAND_LONG, and its COMMAND_ACK must be MAV_RESULT_ACCEPTED."""
+        p = list(params) + [0.0] * (7 - len(params))
+        with self._cond:
+            self._acks.pop(cmd, None)
+        self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
+        name = what or mavlink.enums["MAV_CMD"][cmd].name
+        self.wait(lambda s: cmd in self._acks, f"the answer to {name}", sim_timeout)
+        result = self._acks[cmd]
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            res = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] else str(result)
+            raise LinkError(f"ArduPilot refused {name}: {res}" + self._last_texts())
+
+    def message_interval(self, msg_id: int, hz: float) -> None:
+        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), f"a {hz:g} Hz stream of message {msg_id}")
+
+    def set_mode(self, name: str, sim_timeout: float = 10.0) -> None:
+        number = MODE_NUMBERS[name]
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number), f"mode {name}",
+                     sim_timeout)
+        self.wait(lambda s: s.mode == number, f"mode {name}", sim_timeout)
+
+    def arm(self, sim_timeout: float = 10.0) -> None:
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), "arming", sim_timeout)
+        self.wait(lambda s: s.armed, "the vehicle to arm", sim_timeout)
+
+    def set_param(self, name: str, value: float) -> None:
+        self.conn.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+
+    def upload_mission(self, items: Sequence, sim_timeout: float = 20.0) -> None:
+        """Upload MISSION_ITEM_INT messages (pymavlink's mavwp items) by the mission protocol."""
+        with self._cond:
+            self._mission.clear()
+        self.conn.mav.mission_count_send(1, 1, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+        sent = 0
+        t_end = self.clock() + sim_timeout
+        while True:
+            self.wait(lambda s: bool(self._mission), "ArduPilot's mission requests", max(0.1, t_end - self.clock()))
+            with self._cond:
+                m = self._mission.pop(0)
+            if m.get_type() == "MISSION_ACK":
+                if m.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise LinkError(f"ArduPilot refused the mission: {mavlink.enums['MAV_MISSION_RESULT'][m.type].name}")
+                if sent < len(items):
+                    raise LinkError(f"ArduPilot ended the mission upload after {sent} of {len(items)} items")
+                return
+            i = m.seq
+            if not 0 <= i < len(items):
+                raise LinkError(f"ArduPilot asked for mission item {i} of {len(items)}")
+            it = items[i]
+            self.conn.mav.mission_item_int_send(1, 1, i, it.frame, it.command, 0 if i else 1, it.autocontinue,
+                                                it.param1, it.param2, it.param3, it.param4, int(it.x), int(it.y),
+                                                it.z, mavlink.MAV_MISSION_TYPE_MISSION)
+            sent = max(sent, i + 1)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        try:
+            self.conn.close()
+        except OSError:
+            pass

@@ -1,0 +1,170 @@
+"""One SITL session: the bridge answering ArduPilot in a thread, the rows it records with the phase
+of the flight, and the order in which everything starts and stops.
+
+The bridge thread serves chunks of ``CHUNK`` s of simulated time (the C loop runs with the GIL
+released); after each chunk it tags the chunk's rows with the flight phase read over MAVLink,
+hands them to the live viewer, and checks the flight (a crash ends the session).  The main thread
+talks MAVLink (flight.py) with waits bounded in simulated and wall time.  ``close()`` always runs:
+ArduPilot is stopped while the bridge keeps answering it (it ignores SIGTERM while it waits for a
+reply), then the bridge stops, then the socket and the FMU are freed.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..flight.phases import CODES
+from .bridge import RECORDED, Bridge, BridgeError, Served
+from .mavlink import VehicleState, mavlink
+
+CHUNK = 0.1              # s of simulated time per bridge call
+WALL_SLICE = 0.25        # s of wall time at most per bridge call (the thread stays responsive)
+RECORD_COLUMNS = ("time", *RECORDED, "phase", "ap_mode")
+CRASH_TILT_DEG = 60.0    # on the ground and the nose more than this far from vertical: a crash
+CRASH_SPEED = 4.0        # m/s: touching the ground faster than this: a crash
+
+
+class SessionError(RuntimeError):
+    """The session stopped on a fault (the message says which)."""
+
+
+def phase_of(state: VehicleState, commands: Sequence[int] = ()) -> int:
+    """The flight phase (flight/phases.py codes) of ArduPilot's state: disarmed or landed is ground; the
+    VTOL state gives transition, cruise (fixed wing), back-transition and hover, and hover while the
+    mission's current item (``commands[seq]``) is a VTOL take-off or a VTOL landing is take-off or landing."""
+    if not state.armed or state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+        return CODES["ground"]
+    if state.landed_state == mavlink.MAV_LANDED_STATE_TAKEOFF:
+        return CODES["takeoff"]
+    if state.landed_state == mavlink.MAV_LANDED_STATE_LANDING:
+        return CODES["landing"]
+    code = {mavlink.MAV_VTOL_STATE_TRANSITION_TO_FW: CODES["transition"],
+            mavlink.MAV_VTOL_STATE_TRANSITION_TO_MC: CODES["back-transition"],
+            mavlink.MAV_VTOL_STATE_FW: CODES["cruise"]}.get(state.vtol_state, CODES["hover"])
+    if code == CODES["hover"] and 0 <= state.mission_seq < len(commands):
+        cmd = commands[state.mission_seq]
+        if cmd in (mavlink.MAV_CMD_NAV_VTOL_TAKEOFF, mavlink.MAV_CMD_NAV_TAKEOFF):
+            return CODES["takeoff"]
+        if cmd in (mavlink.MAV_CMD_NAV_VTOL_LAND, mavlink.MAV_CMD_NAV_LAND):
+            return CODES["landing"]
+    return code
+
+
+@dataclass
+class Crash:
+    time: float
+    reason: str
+
+
+def find_crash(rows: np.ndarray, ix: dict[str, int]) -> Crash | None:
+    """The first sample where the vehicle touches the ground too fast or lies down (rows: RECORD_COLUMNS)."""
+    on = rows[:, ix["ground_force"]] > 0
+    if not on.any():
+        return None
+    # the nose (b1) in NED: R e1 with R from the quaternion; its down component -> tilt from vertical
+    w, x, y, z = (rows[:, ix[f"quat_{c}"]] for c in "wxyz")
+    nose_down = 2.0 * (x * z - w * y)
+    tilt = np.degrees(np.arccos(np.clip(-nose_down, -1.0, 1.0)))
+    speed = np.sqrt(sum(rows[:, ix[f"vel_{c}"]] ** 2 for c in "ned"))
+    bad_tilt = on & (tilt > CRASH_TILT_DEG)
+    bad_speed = on & (speed > CRASH_SPEED)
+    for mask, what in ((bad_speed, "hit the ground at {v:.1f} m/s"), (bad_tilt, "lies on the ground {a:.0f} deg from "
+                                                                               "upright")):
+        if mask.any():
+            k = int(np.argmax(mask))
+            return Crash(float(rows[k, 0]), what.format(v=speed[k], a=tilt[k]))
+    return None
+
+
+class Session:
+    """The bridge serving in a thread, recording; ``state`` gives the MAVLink state for the phase."""
+
+    def __init__(self, bridge: Bridge, state: Callable[[], VehicleState | None],
+                 on_rows: Callable[[np.ndarray], None] | None = None, packet_timeout: float = 10.0,
+                 first_packet_timeout: float = 60.0, stop_on_crash: bool = True,
+                 commands: Sequence[int] = ()) -> None:
+        self.bridge = bridge
+        self.commands = tuple(commands)   # the mission's commands by sequence number (for the phase)
+        self._state = state
+        self.on_rows = on_rows
+        self.packet_timeout = packet_timeout
+        self.first_packet_timeout = first_packet_timeout
+        self.stop_on_crash = stop_on_crash
+        self.chunks: list[np.ndarray] = []
+        self.ix = {n: i for i, n in enumerate(RECORD_COLUMNS)}
+        self.error: str | None = None
+        self.crash: Crash | None = None
+        self.restarts = 0
+        self.started_wall: float | None = None   # first packet
+        self.idle = threading.Event()            # no packet for packet_timeout
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="sitl-bridge", daemon=True)
+
+    # --- the thread ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def _serve(self) -> None:
+        b = self.bridge
+        try:
+            while not self._stop.is_set():
+                first = b.status.packets == 0
+                rc, rows = b.serve(b.status.t + CHUNK, self.first_packet_timeout if first else self.packet_timeout,
+                                   WALL_SLICE)
+                if first and b.status.packets:
+                    self.started_wall = time.monotonic()
+                if rc is Served.RESTARTED:
+                    self.restarts += 1
+                    self.chunks.clear()      # ArduPilot restarted: the flight starts again
+                if len(rows):
+                    self._keep(rows)
+                if rc is Served.TIMEOUT:
+                    self.idle.set()
+                    if self._stop.is_set():
+                        return
+                else:
+                    self.idle.clear()
+                if self.crash is not None and self.stop_on_crash:
+                    return
+        except BridgeError as e:
+            self.error = str(e)
+
+    def _keep(self, rows: np.ndarray) -> None:
+        s = self._state()
+        tail = np.empty((rows.shape[0], 2))
+        tail[:, 0] = phase_of(s, self.commands) if s is not None else CODES["ground"]
+        tail[:, 1] = s.mode if s is not None else -1
+        full = np.hstack([rows, tail])
+        self.chunks.append(full)
+        if self.crash is None:
+            self.crash = find_crash(full, self.ix)
+        if self.on_rows is not None:
+            self.on_rows(full)
+
+    # --- the main thread's view ---------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.bridge.status.t
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def check(self) -> None:
+        """SessionError if the bridge stopped on an error or the vehicle crashed."""
+        if self.error is not None:
+            raise SessionError(f"the bridge stopped: {self.error}")
+        if self.crash is not None and self.stop_on_crash:
+            raise SessionError(f"the vehicle crashed at t = {self.crash.time:.2f} s: it {self.crash.reason}")
+
+    def rows(self) -> np.ndarray:
+        return np.concatenate(self.chunks) if self.chunks else np.zeros((0, len(RECORD_COLUMNS)))
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
