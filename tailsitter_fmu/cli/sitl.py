@@ -53,6 +53,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     a.add_argument("--time-limit", type=float, default=900.0, metavar="S",
                    help="longest mission, simulated seconds (default 900)")
     a.add_argument("--record-rate", type=float, default=100.0, metavar="HZ", help="CSV rows per second (default 100)")
+    a.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
+                   help="wall seconds for ArduPilot to connect and send its first packet (default 60)")
+    a.add_argument("--packet-timeout", type=float, default=10.0, metavar="S",
+                   help="wall seconds without a servo packet before the run stops (default 10)")
     a.add_argument("--export", metavar="DIR", help="write the shipped mavion.parm, mavion-mixer.toml and "
                    "circuit.waypoints into DIR (for your own sim_vehicle.py) and exit")
     live = a.add_argument_group("live view")
@@ -119,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.attach and args.mission:
         raise UserError("--attach serves an ArduPilot you started and fly yourself; --mission flies one it starts")
-    for name, v in (("--time-limit", args.time_limit), ("--record-rate", args.record_rate)):
+    for name, v in (("--time-limit", args.time_limit), ("--record-rate", args.record_rate),
+                    ("--startup-timeout", args.startup_timeout), ("--packet-timeout", args.packet_timeout)):
         if not (math.isfinite(v) and v > 0):
             raise UserError(f"{name} {v:g} must be a number > 0")
     if args.record_rate > 1200:
@@ -152,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
                  attach=args.attach, defaults=tuple(Path(d) for d in args.defaults),
                  mixer=Path(args.mixer) if args.mixer else None, mission=Path(mission) if mission else None,
                  out=out, environment=env, params=params, instance=args.instance, speedup=speedup,
-                 home=_home(args.home), record_rate=args.record_rate, time_limit=args.time_limit)
+                 home=_home(args.home), record_rate=args.record_rate, time_limit=args.time_limit,
+                 startup_timeout=args.startup_timeout, packet_timeout=args.packet_timeout)
     live = None
     try:
         start = start_values(cfg)

@@ -93,6 +93,17 @@ def _port_free(port: int, kind: int) -> bool:
     return True
 
 
+def standing_heading(env: Environment) -> float:
+    """Where the belly faces (deg from north) as the vehicle stands on its tail before take-off: north in
+    calm air; in a steady wind, 90 deg to the right of where it blows from, so that the span lies along
+    the wind, edge-on (docs/sitl.md: broadside, the phi model's flat-plate force would push it over the
+    ground)."""
+    w = env.wind
+    if w.speed <= 0:
+        return 0.0
+    return ((w.from_deg or 0.0) + 90.0) % 360.0
+
+
 def start_values(cfg: Config) -> dict[str, float]:
     """The FMU's start values: the defaults, the settings file's and the command's parameters, the ground
     and the actuators on, standing on the tail at the origin (ParameterError naming a bad one)."""
@@ -100,7 +111,8 @@ def start_values(cfg: Config) -> dict[str, float]:
     p.update(cfg.environment.parameters)
     p.update(cfg.params)
     p.update(FORCED)
-    p.update(pitch0=math.pi / 2, roll0=0.0, yaw0=0.0, pos_n0=0.0, pos_e0=0.0)
+    p.update(pitch0=math.pi / 2, roll0=0.0, yaw0=math.radians(standing_heading(cfg.environment)), pos_n0=0.0,
+             pos_e0=0.0)
     p["pos_d0"] = standing_pos_d(p) - 0.001   # 1 mm above the ground: it settles on its contact points
     check_parameters(p)
     return p
@@ -133,7 +145,10 @@ def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
 def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None:
     say = cfg.say
     link.wait(lambda s: s.heartbeats > 0, "ArduPilot's first heartbeat", 30.0)
-    link.message_interval(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)
+    # the phase of every recorded row comes from these (docs/sitl.md): 10 Hz instead of ArduPilot's 1-2 Hz
+    for msg in (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+                mavlink.MAVLINK_MSG_ID_HEARTBEAT):
+        link.message_interval(msg, 10.0)
     link.wait(lambda s: s.prearm_ok and s.gps_fix >= 3, "ArduPilot's pre-arm checks (EKF, GPS)", cfg.ready_timeout)
     link.upload_mission(items)
     say(f"t = {session.t:6.1f} s: mission of {len(items) - 1} items uploaded; AUTO, arming")
@@ -154,8 +169,6 @@ def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None
                             f"{st.mode_name} at t = {session.t:.1f} s")
         if not session.running and session.error is None and session.crash is None:
             raise SitlError("the bridge stopped serving")
-        if session.idle.is_set():
-            raise SitlError(f"ArduPilot sent no servo packet for {cfg.packet_timeout:g} s")
         try:
             link.wait(lambda s: not flying(s), "the vehicle to disarm", 1.0, wall_timeout=1.0)
         except LinkError as e:
@@ -194,7 +207,7 @@ def run(cfg: Config) -> Result:
         session.start()
         alive = ap.alive if ap is not None else (lambda: True)
         if items:
-            link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout)
+            link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
             state_ref[0] = link.state
             try:
                 _arm_and_fly(link, session, items, cfg)

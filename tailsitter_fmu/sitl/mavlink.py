@@ -55,27 +55,38 @@ class Link:
     """One MAVLink connection to ArduPilot (tcp:127.0.0.1:port) with a reader thread."""
 
     def __init__(self, port: int, clock: Callable[[], float], alive: Callable[[], bool],
-                 connect_timeout: float = 30.0, host: str = "127.0.0.1") -> None:
+                 connect_timeout: float = 30.0, host: str = "127.0.0.1",
+                 guard: Callable[[], None] | None = None) -> None:
         self.clock = clock          # simulated time, s
         self.alive = alive          # is ArduPilot still running?
+        self.guard = guard          # raises to end any wait (the bridge stopped, no packets)
         self.state = VehicleState()
         self._cond = threading.Condition()
         self._acks: dict[int, int] = {}
         self._mission: list = []
         self._stop = threading.Event()
-        delay = 0.05
-        with contextlib.redirect_stdout(io.StringIO()):   # pymavlink prints every refused attempt
-            try:
-                self.conn = mavutil.mavlink_connection(f"tcp:{host}:{port}", source_system=255,
-                                                       retries=max(1, int(connect_timeout / delay)),
-                                                       reconnect_delay=delay)
-            except OSError as e:
-                raise LinkError(f"no MAVLink connection to ArduPilot on tcp:{host}:{port} within "
-                                f"{connect_timeout:g} s ({e})") from None
+        self.conn = self._connect(host, port, connect_timeout)
         self.closed_by_peer = False
         self.conn.handle_eof = self.conn.handle_disconnect = self._peer_closed   # (pymavlink prints, reconnects)
         self._thread = threading.Thread(target=self._read, name="mavlink-reader", daemon=True)
         self._thread.start()
+
+    def _connect(self, host: str, port: int, timeout: float):  # type: ignore[no-untyped-def]
+        deadline = time.monotonic() + timeout
+        while True:
+            if not self.alive():
+                raise LinkError(f"ArduPilot stopped before it listened on tcp:{host}:{port}")
+            if self.guard is not None:
+                self.guard()
+            with contextlib.redirect_stdout(io.StringIO()):   # pymavlink prints every refused attempt
+                try:
+                    return mavutil.mavlink_connection(f"tcp:{host}:{port}", source_system=255, retries=0)
+                except OSError as e:
+                    last = e
+            if time.monotonic() > deadline:
+                raise LinkError(f"no MAVLink connection to ArduPilot on tcp:{host}:{port} within {timeout:g} s "
+                                f"({last.strerror or last})")
+            time.sleep(0.05)
 
     # --- reading -----------------------------------------------------------------------------------
     def _peer_closed(self) -> None:
@@ -139,6 +150,8 @@ class Link:
             while not predicate(self.state):
                 if not self.alive() or self.closed_by_peer:
                     raise LinkError(f"ArduPilot stopped while waiting for {what}")
+                if self.guard is not None:
+                    self.guard()
                 if self.clock() > t_end:
                     raise LinkError(f"timed out after {sim_timeout:g} s (simulated) waiting for {what}"
                                     + self._last_texts())

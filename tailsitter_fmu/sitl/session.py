@@ -162,6 +162,14 @@ class Session:
         if self.crash is not None and self.stop_on_crash:
             raise SessionError(f"the vehicle crashed at t = {self.crash.time:.2f} s: it {self.crash.reason}")
 
+    def guard(self) -> None:
+        """SessionError when the flight cannot go on: check(), and ArduPilot silent for the packet timeout."""
+        self.check()
+        if self.idle.is_set():
+            wait = self.first_packet_timeout if self.bridge.status.packets == 0 else self.packet_timeout
+            raise SessionError(f"ArduPilot sent no servo packet for {wait:g} s"
+                               + (" (none at all since it started)" if self.bridge.status.packets == 0 else ""))
+
     def rows(self) -> np.ndarray:
         return np.concatenate(self.chunks) if self.chunks else np.zeros((0, len(RECORD_COLUMNS)))
 

@@ -13,8 +13,7 @@ import numpy as np
 from ..flight.phases import CODES
 from .session import RECORD_COLUMNS
 
-UPRIGHT_TILT_DEG = 15.0   # landed upright: the nose within this of vertical, standing still
-STILL_SPEED = 0.05        # m/s
+UPRIGHT_TILT_DEG = 15.0   # landed upright: on the ground at the end, the nose within this of vertical
 
 
 @dataclass(frozen=True)
@@ -25,13 +24,14 @@ class Summary:
     back_transition_time: float    # s: back-transition start until "Transition VTOL done" (nan: none)
     landing_time: float            # s: the last touchdown
     flight_time: float             # s: take-off to touchdown
-    max_hover_drift: float         # m: horizontal distance from home in the VTOL take-off and landing phases
+    max_hover_drift: float         # m: horizontal distance from home in the VTOL take-off and the final descent
     cruise_airspeed: float         # m/s: mean airspeed in fixed-wing flight (nan: none)
     min_cruise_airspeed: float     # m/s
     touchdown_speed: float         # m/s: vertical speed at the last touchdown
     touchdown_tilt_deg: float      # deg: the nose from vertical at the last touchdown
     final_tilt_deg: float          # deg: the nose from vertical at the end
-    landing_distance: float        # m: horizontal distance of the landing point from home
+    landing_distance: float        # m: horizontal distance of the touchdown point from home (the take-off point)
+    rest_distance: float           # m: ... of the point where the vehicle is at the end
     max_altitude: float            # m above home
     sim_time: float                # s simulated
     real_time_factor: float        # simulated / wall time, from ArduPilot's first packet
@@ -43,7 +43,7 @@ class Summary:
             f"take-off at t = {f(self.takeoff_time, '.1f')} s; transition started at t = {f(self.transition_start, '.1f')} s,"
             f" took {f(self.transition_time, '.1f')} s; back-transition {f(self.back_transition_time, '.1f')} s",
             f"touchdown at t = {f(self.landing_time, '.1f')} s after {f(self.flight_time, '.1f')} s of flight, "
-            f"{f(self.landing_distance, '.2f')} m from home",
+            f"{f(self.landing_distance, '.2f')} m from home (at the end {f(self.rest_distance, '.2f')} m)",
             f"largest horizontal drift in the VTOL take-off and landing: {f(self.max_hover_drift, '.2f')} m",
             f"cruise airspeed {f(self.cruise_airspeed, '.1f')} m/s (lowest {f(self.min_cruise_airspeed, '.1f')} m/s); "
             f"highest {f(self.max_altitude, '.1f')} m above home",
@@ -98,8 +98,9 @@ def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> 
     bt = np.flatnonzero(phase == CODES["back-transition"])
     bt_start = float(t[bt[0]]) if bt.size else nan
     bt_done = _text_time(texts, "Transition VTOL done", bt_start) if bt.size else nan
-    horiz = np.hypot(rows[:, ix["pos_n"]], rows[:, ix["pos_e"]])
-    descend = _text_time(texts, "Land descend started", 0.0)
+    k0 = takeoff_k if takeoff_k >= 0 else 0   # home: where it took off from
+    horiz = np.hypot(rows[:, ix["pos_n"]] - rows[k0, ix["pos_n"]], rows[:, ix["pos_e"]] - rows[k0, ix["pos_e"]])
+    descend = _text_time(texts, "Land final started", 0.0)   # the vertical descent below Q_LAND_FINAL_ALT
     vtol = (phase == CODES["takeoff"]) & (t >= takeoff if takeoff == takeoff else False)
     if math.isfinite(descend):
         vtol |= (t >= descend) & (t <= (landing if math.isfinite(landing) else t[-1]))
@@ -108,8 +109,6 @@ def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> 
         cruise &= t >= t[np.flatnonzero(cruise)[0]] + CRUISE_SETTLE
     V = rows[:, ix["airspeed"]]
     tilt = tilt_deg(rows, ix)
-    speed = np.sqrt(sum(rows[:, ix[f"vel_{c}"]] ** 2 for c in "ned"))
-    still = bool(ground[-1] and speed[-1] < STILL_SPEED)
     vz = rows[:, ix["vel_d"]]
     return Summary(
         takeoff_time=takeoff, transition_start=tr_start, transition_time=tr_done - tr_start,
@@ -119,7 +118,8 @@ def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> 
         min_cruise_airspeed=float(V[cruise].min()) if cruise.any() else nan,
         touchdown_speed=float(vz[max(0, land_k - 1)]) if land_k >= 0 else nan,
         touchdown_tilt_deg=float(tilt[land_k]) if land_k >= 0 else nan,
-        final_tilt_deg=float(tilt[-1]), landing_distance=float(horiz[-1]),
+        final_tilt_deg=float(tilt[-1]), landing_distance=float(horiz[land_k]) if land_k >= 0 else nan,
+        rest_distance=float(horiz[-1]),
         max_altitude=float(rows[0, ix["pos_d"]] - rows[:, ix["pos_d"]].min()),
         sim_time=float(t[-1]), real_time_factor=float(t[-1]) / wall if wall > 0 else nan,
-        landed_upright=bool(land_k >= 0 and still and tilt[-1] < UPRIGHT_TILT_DEG))
+        landed_upright=bool(land_k >= 0 and ground[-1] and tilt[-1] < UPRIGHT_TILT_DEG))
