@@ -33,7 +33,12 @@ RECORDED = tuple(OUTPUTS) + tuple(INPUTS)
 
 
 class BridgeError(RuntimeError):
-    """The bridge stopped: the message says why (a bad packet, a PWM out of range, an FMU error...)."""
+    """The bridge stopped: the message says why (a bad packet, a PWM out of range, an FMU error...);
+    ``rows``: what the failed call recorded before the fault (nothing is lost)."""
+
+    def __init__(self, message: str, rows: np.ndarray | None = None) -> None:
+        super().__init__(message)
+        self.rows = rows if rows is not None else np.zeros((0, len(RECORDED) + 1))
 
 
 class Served(enum.IntEnum):
@@ -184,7 +189,7 @@ class Bridge:
         rc = Served(self._lib.tss_serve(self._h, float(t_until), float(timeout), float(wall), C.byref(self._st)))
         rows = self.rows[: self._st.rec_rows].copy()
         if rc is Served.ERROR:
-            raise BridgeError(self._st.error.decode(errors="replace"))
+            raise BridgeError(self._st.error.decode(errors="replace"), rows)
         return rc, rows
 
     @property

@@ -207,9 +207,9 @@ def run(cfg: Config) -> Result:
         session.start()
         alive = ap.alive if ap is not None else (lambda: True)
         if items:
-            link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
-            state_ref[0] = link.state
             try:
+                link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
+                state_ref[0] = link.state
                 _arm_and_fly(link, session, items, cfg)
             except (LinkError, SessionError, SitlError) as e:
                 error = _why(e, ap, session)

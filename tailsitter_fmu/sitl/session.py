@@ -111,27 +111,29 @@ class Session:
 
     def _serve(self) -> None:
         b = self.bridge
+        last_packets, last_change = 0, time.monotonic()
         try:
             while not self._stop.is_set():
-                first = b.status.packets == 0
-                rc, rows = b.serve(b.status.t + CHUNK, self.first_packet_timeout if first else self.packet_timeout,
-                                   WALL_SLICE)
-                if first and b.status.packets:
-                    self.started_wall = time.monotonic()
+                wait = self.first_packet_timeout if last_packets == 0 else self.packet_timeout
+                rc, rows = b.serve(b.status.t + CHUNK, wait, WALL_SLICE)
+                now = time.monotonic()
+                if b.status.packets != last_packets:
+                    if last_packets == 0:
+                        self.started_wall = now
+                    last_packets, last_change = b.status.packets, now
+                    self.idle.clear()
+                elif now - last_change >= wait:   # (the C loop's own timeout restarts with every call)
+                    self.idle.set()
                 if rc is Served.RESTARTED:
                     self.restarts += 1
                     self.chunks.clear()      # ArduPilot restarted: the flight starts again
                 if len(rows):
                     self._keep(rows)
-                if rc is Served.TIMEOUT:
-                    self.idle.set()
-                    if self._stop.is_set():
-                        return
-                else:
-                    self.idle.clear()
                 if self.crash is not None and self.stop_on_crash:
                     return
         except BridgeError as e:
+            if len(e.rows):
+                self._keep(e.rows)
             self.error = str(e)
 
     def _keep(self, rows: np.ndarray) -> None:
