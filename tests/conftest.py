@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -91,3 +92,31 @@ def mission_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory):
     res = scenarios.ScenarioResult(scenario=sc, result=r, plan=pl, metrics=scenarios.compute_metrics(sc, r, pl, p),
                                    params=p)
     return res, out, text.getvalue()
+
+
+@dataclass
+class ArduPilotFlight:
+    """A flight of the real ArduPlane SITL binary against the FMU through ``tailsitter-fmu sitl ardupilot``."""
+
+    csv: Path           # the bridge's result CSV (the FMU's outputs and inputs, phase, ap_mode, ap_mission_seq)
+    bin: Path           # ArduPilot's own DataFlash log
+    stdout: str
+    stderr: str
+    returncode: int
+
+
+def fly_ardupilot(out: Path, instance: int, *extra: str, fmu: Path | None = None) -> ArduPilotFlight:
+    """``tailsitter-fmu sitl ardupilot --mission circuit --out OUT -I INSTANCE EXTRA...`` in a subprocess."""
+    cmd = [sys.executable, "-m", "tailsitter_fmu", "sitl", "ardupilot", "--mission", "circuit", "--out", str(out),
+           "-I", str(instance), *(["--fmu", str(fmu)] if fmu else []), *extra]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=900)
+    return ArduPilotFlight(out, out.with_suffix(".bin"), proc.stdout, proc.stderr, proc.returncode)
+
+
+@pytest.fixture(scope="session")
+def ardupilot_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
+    """The shipped circuit (VTOL take-off, transition, circuit, VTOL landing) flown once per session in still
+    air by the real ArduPlane SITL binary (../shared/ardupilot/, or $TAILSITTER_ARDUPLANE)."""
+    from sitl_support import instance
+
+    return fly_ardupilot(tmp_path_factory.mktemp("ardupilot") / "circuit.csv", instance(10), fmu=fmu_path)

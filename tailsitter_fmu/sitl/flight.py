@@ -220,6 +220,12 @@ def run(cfg: Config) -> Result:
             while session.running:
                 if ap is not None and not ap.alive():
                     break
+                if session.idle.is_set():   # ArduPilot stopped sending (or never started): the session ends
+                    if session.bridge.status.packets == 0:
+                        error = f"ArduPilot sent no servo packet in {cfg.startup_timeout:g} s"
+                    else:
+                        say(f"ArduPilot sent no servo packet for {cfg.packet_timeout:g} s: done")
+                    break
                 time.sleep(0.1)
             if session.error:
                 error = f"the bridge stopped: {session.error}"
@@ -262,7 +268,7 @@ def _why(e: Exception, ap: ArduPilot | None, session: Session | None) -> str:
 
 
 def write_rows(rows: np.ndarray, path: Path) -> None:
-    """The flight as a result CSV (time, the FMU's outputs and inputs, phase, ap_mode), atomically."""
+    """The flight as a result CSV (session.RECORD_COLUMNS), atomically."""
     arr = np.empty(rows.shape[0], dtype=[(c, float) for c in RECORD_COLUMNS])
     for j, c in enumerate(RECORD_COLUMNS):
         arr[c] = rows[:, j]

@@ -24,7 +24,9 @@ from .mavlink import VehicleState, mavlink
 
 CHUNK = 0.1              # s of simulated time per bridge call
 WALL_SLICE = 0.25        # s of wall time at most per bridge call (the thread stays responsive)
-RECORD_COLUMNS = ("time", *RECORDED, "phase", "ap_mode")
+# beside the FMU's outputs and inputs: the flight phase (flight/phases.py), ArduPilot's flight mode number and
+# the sequence number of its current mission item (-1: unknown)
+RECORD_COLUMNS = ("time", *RECORDED, "phase", "ap_mode", "ap_mission_seq")
 CRASH_TILT_DEG = 60.0    # on the ground and the nose more than this far from vertical: a crash
 CRASH_SPEED = 4.0        # m/s: touching the ground faster than this: a crash
 
@@ -138,9 +140,10 @@ class Session:
 
     def _keep(self, rows: np.ndarray) -> None:
         s = self._state()
-        tail = np.empty((rows.shape[0], 2))
+        tail = np.empty((rows.shape[0], 3))
         tail[:, 0] = phase_of(s, self.commands) if s is not None else CODES["ground"]
         tail[:, 1] = s.mode if s is not None else -1
+        tail[:, 2] = s.mission_seq if s is not None else -1
         full = np.hstack([rows, tail])
         self.chunks.append(full)
         if self.crash is None:

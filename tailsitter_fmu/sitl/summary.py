@@ -72,6 +72,17 @@ CRUISE_SETTLE = 5.0       # s: the cruise figures leave out the first seconds af
 CLEAR_HEIGHT = 0.3        # m: a touchdown is the first contact after the contact points were this high
 
 
+def circuit(rows: np.ndarray, ix: dict[str, int]) -> np.ndarray:
+    """The fixed-wing flight of the mission proper: from CRUISE_SETTLE s after the transition until the
+    last mission item (the landing, whose approach slows down) begins."""
+    t, phase, seq = rows[:, 0], rows[:, ix["phase"]], rows[:, ix["ap_mission_seq"]]
+    fw = phase == CODES["cruise"]
+    if not fw.any():
+        return fw
+    fw &= t >= t[np.flatnonzero(fw)[0]] + CRUISE_SETTLE
+    return fw & (seq < seq.max())
+
+
 def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> Summary:
     """``wall``: wall-clock seconds from ArduPilot's first packet to the end of the flight."""
     ix = {n: i for i, n in enumerate(RECORD_COLUMNS)}
@@ -104,9 +115,7 @@ def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> 
     vtol = (phase == CODES["takeoff"]) & (t >= takeoff if takeoff == takeoff else False)
     if math.isfinite(descend):
         vtol |= (t >= descend) & (t <= (landing if math.isfinite(landing) else t[-1]))
-    cruise = phase == CODES["cruise"]
-    if cruise.any():
-        cruise &= t >= t[np.flatnonzero(cruise)[0]] + CRUISE_SETTLE
+    cruise = circuit(rows, ix)
     V = rows[:, ix["airspeed"]]
     tilt = tilt_deg(rows, ix)
     vz = rows[:, ix["vel_d"]]
