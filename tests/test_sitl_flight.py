@@ -106,3 +106,53 @@ def test_elevons_wired_backwards_crash_and_the_command_says_so(fmu_path: Path, t
     w, x, y, z = (r[f"quat_{c}"][k] for c in "wxyz")
     assert math.degrees(math.acos(max(-1.0, min(1.0, -2 * (x * z - w * y))))) > 60.0 or \
         math.sqrt(r["vel_n"][k] ** 2 + r["vel_e"][k] ** 2 + r["vel_d"][k] ** 2) > 4.0
+
+
+def test_attach_serves_an_ardupilot_the_user_started(fmu_path: Path, tmp_path: Path) -> None:
+    """As with sim_vehicle.py: the user starts ArduPlane and its ground station, the bridge only serves the
+    physics (and reads the flight mode on SERIAL1); when ArduPlane stops, the bridge writes the flight and ends."""
+    import subprocess
+    import sys
+    import time
+
+    from pymavlink import mavutil
+
+    from sitl_support import ROOT
+    from tailsitter_fmu.sitl.ardupilot import ArduPilot, find_binary, ports
+    from tailsitter_fmu.sitl.flight import data_file
+
+    inst = instance(13)
+    tcp, _ = ports(inst)
+    out = tmp_path / "attached.csv"
+    bridge = subprocess.Popen([sys.executable, "-m", "tailsitter_fmu", "sitl", "ardupilot", "--attach", "-I", str(inst),
+                               "--out", str(out), "--fmu", str(fmu_path), "--packet-timeout", "3"],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ap = ArduPilot(find_binary(), tmp_path / "ap", (data_file("mavion.parm"),), inst)
+    ap.start()
+    gcs = None
+    try:
+        deadline = time.monotonic() + 60
+        while gcs is None:
+            try:
+                gcs = mavutil.mavlink_connection(f"tcp:127.0.0.1:{tcp}", retries=0)
+            except OSError:
+                assert time.monotonic() < deadline, "ArduPlane did not listen"
+                time.sleep(0.1)
+        texts = []
+        while not any("origin set" in t for t in texts):
+            m = gcs.recv_match(type="STATUSTEXT", blocking=True, timeout=1)
+            if m is not None:
+                texts.append(m.text)
+            assert time.monotonic() < deadline, texts
+    finally:
+        ap.stop()
+        if gcs is not None:
+            gcs.close()
+    stdout, stderr = bridge.communicate(timeout=60)
+    assert bridge.returncode == 0, stdout + stderr
+    assert "sent no servo packet for 3 s: done" in stdout
+    r = read_result(out)
+    assert r["time"][-1] > 15.0
+    assert np.all(r["phase"] == CODES["ground"])
+    assert (r["ap_mode"][-100:] == 19).all()      # QLOITER (mavion.parm's FLTMODEs), read on SERIAL1
+    np.testing.assert_allclose(r["accel_x"][-1], 9.81, atol=0.01)

@@ -14,6 +14,7 @@ import math
 import shutil
 import socket
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -176,6 +177,43 @@ def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None
                 raise
 
 
+MONITOR_PORT_OFFSET = 2   # SERIAL1 of SITL (tcp 5762 + 10 N): MAVLink, free while a ground station has SERIAL0
+
+
+class _Monitor:
+    """Without a mission: the flight phase from ArduPilot's SERIAL1, connected in the background (it
+    listens only once a ground station has connected to SERIAL0); the phase stays "ground" without it."""
+
+    def __init__(self, port: int, session: Session, alive: Callable[[], bool]) -> None:
+        self.port, self.session, self.alive = port, session, alive
+        self.link: Link | None = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="sitl-monitor", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop and self.link is None:
+            try:
+                link = Link(self.port, lambda: self.session.t, lambda: self.alive() and not self._stop,
+                            connect_timeout=1.0)
+            except LinkError:
+                continue
+            self.link = link
+            self.session.set_state(link.state)
+            try:
+                link.wait(lambda s: s.heartbeats > 0, "a heartbeat", 60.0)
+                for msg in (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_HEARTBEAT):
+                    link.message_interval(msg, 10.0)
+            except LinkError:
+                pass
+
+    def stop(self) -> None:
+        self._stop = True
+        self._thread.join(timeout=3.0)
+
+
 def run(cfg: Config) -> Result:
     """The whole run (module doc).  SitlError/ArduPilotError/MixerError/MissionError/ParameterError
     before anything starts; after that a Result, with ``error`` set when the flight did not end well."""
@@ -192,6 +230,7 @@ def run(cfg: Config) -> Result:
     error: str | None = None
     log: Path | None = None
     flight_wall = math.nan
+    monitor: _Monitor | None = None
     try:
         every = max(1, int(round(1200.0 / cfg.record_rate)))
         bridge = Bridge(u, cfg.loop_library, mixer, start, wind_table(cfg.environment), port=udp, record_every=every)
@@ -206,6 +245,7 @@ def run(cfg: Config) -> Result:
                 f"JSON physics udp:{udp})")
         session.start()
         alive = ap.alive if ap is not None else (lambda: True)
+
         if items:
             try:
                 link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
@@ -217,6 +257,8 @@ def run(cfg: Config) -> Result:
         else:
             say("serving: connect your ground station to tcp:127.0.0.1:%d (ArduPilot waits for it); Ctrl-C ends"
                 % tcp if not cfg.attach else f"serving ArduPilot's JSON packets on udp:{udp}; Ctrl-C ends")
+            monitor = _Monitor(tcp + MONITOR_PORT_OFFSET, session, alive)
+            monitor.start()
             while session.running:
                 if ap is not None and not ap.alive():
                     break
@@ -232,6 +274,9 @@ def run(cfg: Config) -> Result:
     except KeyboardInterrupt:
         error = "interrupted"
     finally:
+        if monitor is not None:
+            monitor.stop()
+            link = monitor.link
         if ap is not None:
             ap.stop()           # the bridge still answers while ArduPilot shuts down
         if link is not None:

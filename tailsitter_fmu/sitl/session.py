@@ -151,6 +151,10 @@ class Session:
         if self.on_rows is not None:
             self.on_rows(full)
 
+    def set_state(self, state: VehicleState) -> None:
+        """From now on the rows' phase comes from ``state`` (a MAVLink link's)."""
+        self._state = lambda: state
+
     # --- the main thread's view ---------------------------------------------------------------------------
     @property
     def t(self) -> float:
