@@ -28,14 +28,16 @@
 #if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
 #define _POSIX_C_SOURCE 200809L
 #endif
+#ifdef _WIN32
+#include <winsock2.h>   /* before windows.h (loop_fmu.h) */
+#include <ws2tcpip.h>
+#endif
 #include "loop_fmu.h"
 
 #include <math.h>
 #include <stdint.h>
 
 #ifdef _WIN32
-#include <winsock2.h>
-#include <ws2tcpip.h>
 typedef SOCKET Socket;
 #define BAD_SOCKET INVALID_SOCKET
 #define close_socket closesocket
@@ -338,13 +340,12 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
     }
     b->sock = socket(AF_INET, SOCK_DGRAM, 0);
     if (b->sock == BAD_SOCKET || bind(b->sock, (struct sockaddr *)&a, sizeof a) != 0) {
-        snprintf(err, err_len, "cannot listen on UDP %s:%d: %s", cfg->address, cfg->port,
 #ifdef _WIN32
-                 "bind failed (is another bridge or simulator using it?)"
+        const char *why = "bind failed (is another bridge or simulator using it?)";
 #else
-                 strerror(errno)
+        const char *why = strerror(errno);
 #endif
-        );
+        snprintf(err, err_len, "cannot listen on UDP %s:%d: %s", cfg->address, cfg->port, why);
         tss_close(b);
         return NULL;
     }
