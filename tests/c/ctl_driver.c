@@ -139,7 +139,7 @@ static int bad(int argc, char **argv) {
     EXPECT(f.terminate(c) == fmi2OK, "terminate");
     f.free_instance(c);
     f.c = NULL;
-    unload(&f);
+    fmu_unload(&f);
     printf("%d failures\n", failures);
     return failures != 0;
 }
