@@ -1,0 +1,412 @@
+"""Real flight logs read as result columns (tailsitter_fmu/logs, docs/logs.md).
+
+ArduPilot: the DataFlash log ArduPlane 4.5.7 SITL wrote while flying this project's FMU through the
+SITL bridge, against the bridge's own CSV of the FMU's true state.  The two clocks differ (ArduPilot
+counts whole microseconds per 1200 Hz physics frame: 833 us for 833.33 us), so the test first maps
+ArduPilot's clock onto the physics clock with the simulator's own record (SIM2: the true position
+ArduPilot received), independently of the reader, and then compares the reader's EKF estimates and
+sensors with the truth.
+
+PX4: no ULog file is installable from PyPI (pyulog's sdist and wheel carry none of its test logs), so
+tests/ulog_writer.py writes one with the ULog format's rules from a flight of the FMU (the transition
+scenario), as a PX4 tail sitter logs it (multicopter attitude frame, normalised actuator commands),
+pyulog parses it, and the reader must give back the flight.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tailsitter_fmu.flight.phases import CODES
+from tailsitter_fmu.logs import COLUMNS, LogError, read_log
+from tailsitter_fmu.logs.common import quat_mul
+from tailsitter_fmu.logs.dataflash import DataFlash
+from tailsitter_fmu.logs.px4 import Q_MC_FW
+
+sys.path.insert(0, str(Path(__file__).parent))
+from ulog_writer import Topic, write_ulog  # noqa: E402
+
+
+NOTES_LOGS = Path("/work/notes/logs")
+
+
+# stand-in until the issue-19 merge: tests/conftest.py then provides `ardupilot_flight` (the shipped
+# mission flown with the real ArduPlane binary); this one returns the SITL circuit recorded with it.
+@pytest.fixture(scope="session")
+def ardupilot_flight():
+    csv, binf = NOTES_LOGS / "sitl-circuit.csv", NOTES_LOGS / "sitl-circuit.bin"
+    if not (csv.is_file() and binf.is_file()):
+        pytest.fail(f"the recorded ArduPlane SITL flight is missing: {csv}, {binf}")
+    return SimpleNamespace(csv=csv, bin=binf)
+
+
+def _csv(path: Path) -> dict[str, np.ndarray]:
+    d = np.genfromtxt(path, delimiter=",", names=True)
+    return {k: np.asarray(d[k], dtype=float) for k in d.dtype.names}
+
+
+def _clock_map(binf: Path, truth: dict[str, np.ndarray]) -> tuple[float, float, float]:
+    """(a, b, rms): physics time = a * ArduPilot time + b, least squares over a grid, from SIM2 (the true
+    position ArduPilot received from the bridge) against the bridge's CSV."""
+    with DataFlash(binf) as log:
+        s2 = log.table("SIM2")
+    ts = s2["TimeUS"] * 1e-6
+    best = (math.inf, 1.0, 0.0)
+    for a in 1.0 + np.arange(0.0, 8e-4, 2e-5):
+        for b in np.arange(-0.05, 0.05, 0.001):
+            tp = a * ts + b
+            e = np.mean([(np.interp(tp, truth["time"], truth[k]) - s2[c]) ** 2
+                         for k, c in (("pos_n", "PN"), ("pos_e", "PE"), ("pos_d", "PD"))])
+            if e < best[0]:
+                best = (float(e), float(a), float(b))
+    return best[1], best[2], math.sqrt(best[0])
+
+
+@pytest.fixture(scope="module")
+def ardupilot(ardupilot_flight):
+    log = read_log(ardupilot_flight.bin)
+    truth = _csv(ardupilot_flight.csv)
+    a, b, rms = _clock_map(ardupilot_flight.bin, truth)
+    tp = a * log["time"] + b
+    at = {k: np.interp(tp, truth["time"], v) for k, v in truth.items()}
+    i = np.clip(np.searchsorted(truth["time"], tp, side="right") - 1, 0, truth["time"].size - 1)
+    at["phase"] = truth["phase"][i]
+    return SimpleNamespace(log=log, truth=at, clock=(a, b, rms))
+
+
+def _angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    q2 = q2 / np.linalg.norm(q2, axis=1, keepdims=True)
+    return 2.0 * np.degrees(np.arccos(np.clip(np.abs(np.sum(q1 * q2, axis=1)), 0.0, 1.0)))
+
+
+def _q(c: dict[str, np.ndarray]) -> np.ndarray:
+    return np.stack([c[f"quat_{k}"] for k in "wxyz"], axis=-1)
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x ** 2)))
+
+
+# --- ArduPilot ------------------------------------------------------------------------------------
+
+def test_bin_columns_and_time_base(ardupilot) -> None:
+    """Every column of a result, one time base: IMU 0's samples (300 Hz) inside the span every source
+    covers, on ArduPilot's clock (s since boot: logging starts at arming, 42 s in)."""
+    c = ardupilot.log
+    assert list(c) == list(COLUMNS)
+    t = c["time"]
+    assert np.all(np.diff(t) > 0)
+    assert 295.0 < 1.0 / np.median(np.diff(t)) < 305.0
+    assert 42.0 < t[0] < 42.5 and 138.5 < t[-1] < 139.1
+    assert all(v.shape == t.shape and np.all(np.isfinite(v)) for v in c.values())
+    np.testing.assert_allclose(np.linalg.norm(_q(c), axis=1), 1.0, atol=1e-12)
+
+
+def test_bin_clock_is_the_physics_clock_in_whole_microseconds(ardupilot) -> None:
+    """ArduPilot's SITL clock is the physics clock counted in whole microseconds per frame: 833 us per
+    1/1200 s, so physics time = TimeUS * 833.33/833 (+ a few ms), which makes SIM2 match the truth."""
+    a, b, rms = ardupilot.clock
+    assert abs(a - (1e6 / 1200.0) / 833.0) < 3e-5
+    assert abs(b) < 0.01
+    assert rms < 0.002   # m: SIM2 is the truth ArduPilot received (float32)
+
+
+def test_bin_attitude_position_velocity_match_the_truth(ardupilot) -> None:
+    """The EKF3 estimates against the FMU's true state: attitude to a degree, velocity to a few cm/s,
+    horizontal position to decimetres (GPS), height within the barometer's wander (~1 m in SITL)."""
+    c, tr = ardupilot.log, ardupilot.truth
+    ang = _angle(_q(c), _q(tr))
+    assert np.median(ang) < 0.6 and np.percentile(ang, 99) < 1.5, (np.median(ang), ang.max())
+    for k in ("vel_n", "vel_e", "vel_d"):
+        assert _rms(c[k] - tr[k]) < 0.08, k
+    for k in ("pos_n", "pos_e"):
+        assert abs(np.mean(c[k] - tr[k])) < 0.1 and _rms(c[k] - tr[k]) < 0.3, k
+    dz = c["pos_d"] - tr["pos_d"]
+    assert np.max(np.abs(dz)) < 2.5 and _rms(dz - dz.mean()) < 0.8
+    # Euler angles are the FMU's formula of the same quaternion
+    fly = c["phase"] == CODES["cruise"]
+    np.testing.assert_allclose(np.degrees(c["pitch"][fly]), np.degrees(tr["pitch"][fly]), atol=2.0)
+
+
+def test_bin_rates_accelerations_airspeed_match_the_truth(ardupilot) -> None:
+    """IMU 0 is the FMU's gyro and accelerometer (body axes, specific force) plus SITL's noise; the
+    airspeed sensor reads the FMU's airspeed in flight."""
+    c, tr = ardupilot.log, ardupilot.truth
+    air = (c["phase"] != CODES["ground"]) & (tr["ground_force"] == 0.0)   # touchdowns: 100 Hz truth vs 300 Hz IMU
+    for k in ("p", "q", "r"):
+        assert _rms((c[k] - tr[k])[air]) < 0.05, k
+    for k, tol in (("accel_x", 0.1), ("accel_y", 0.01), ("accel_z", 0.3)):
+        assert _rms((c[k] - tr[k])[air]) < tol, k
+    assert abs(np.median(c["accel_x"][c["phase"] == CODES["hover"]]) - 9.81) < 0.05  # hover: thrust = weight
+    cruise = c["phase"] == CODES["cruise"]
+    assert _rms((c["airspeed"] - tr["airspeed"])[cruise]) < 1.0
+
+
+def test_bin_actuators_through_the_mixer_are_the_bridge_inputs(ardupilot) -> None:
+    """RCOU through the SITL mixer gives what the bridge fed the FMU (25 Hz samples of the same PWM)."""
+    c, tr = ardupilot.log, ardupilot.truth
+    for k, tol in (("omega1", 10.0), ("omega2", 10.0), ("delta1", 0.01), ("delta2", 0.01)):
+        assert _rms(c[k] - tr[k]) < tol, k
+    assert np.all(c["omega1"] <= 0.0) and np.all(c["omega2"] >= 0.0)
+
+
+def test_bin_phases_follow_the_flight(ardupilot) -> None:
+    """Flight modes and ArduPlane's state as phases agree with the bridge's (from MAVLink) 98 % of the
+    time; every phase of the circuit is there, in order; mode and armed are ArduPilot's."""
+    c, tr = ardupilot.log, ardupilot.truth
+    agree = np.mean(c["phase"] == tr["phase"])
+    assert agree > 0.98, agree
+    seq = [int(p) for i, p in enumerate(c["phase"]) if i == 0 or p != c["phase"][i - 1]]
+    names = [CODES[n] for n in ("ground", "hover", "transition", "cruise", "back-transition", "hover", "ground")]
+    assert [p for i, p in enumerate(seq) if i == 0 or p != seq[i - 1]] == names
+    assert np.all(c["mode"] == 10)  # AUTO
+    assert c["armed"][0] == 1 and c["armed"][-1] == 0
+
+
+def _without(src: Path, dst: Path, name: str) -> Path:
+    """A copy of a DataFlash log without the messages of one type (the others byte for byte)."""
+    data = src.read_bytes()
+    with DataFlash(src) as log:
+        tid = log._r.name_to_id[name]
+        length = log._r.formats[tid].len
+        drop = set(log._r.offsets[tid])
+    out = bytearray()
+    pos = 0
+    for o in sorted(drop):
+        out += data[pos:o]
+        pos = o + length
+    out += data[pos:]
+    dst.write_bytes(bytes(out))
+    return dst
+
+
+@pytest.mark.parametrize("name", ["XKQ", "IMU", "RCOU", "STAT", "MODE"])
+def test_bin_without_a_source_is_refused_naming_it(ardupilot_flight, tmp_path: Path, name: str) -> None:
+    f = _without(ardupilot_flight.bin, tmp_path / "cut.bin", name)
+    with pytest.raises(LogError, match=rf"cut\.bin: no {name} messages"):
+        read_log(f)
+
+
+def test_bin_damaged_files_are_refused(ardupilot_flight, tmp_path: Path) -> None:
+    data = ardupilot_flight.bin.read_bytes()
+    cases = {"empty.bin": b"", "text.bin": b"time,pos_n\n0,1\n", "zeros.bin": bytes(4096),
+             "middle.bin": data[: len(data) // 2] + bytes(2000) + data[len(data) // 2:]}
+    for name, content in cases.items():
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(LogError, match=name.replace(".", r"\.")):
+            read_log(tmp_path / name)
+    with pytest.raises(LogError, match="no such file"):
+        read_log(tmp_path / "absent.bin")
+
+
+def test_bin_truncated_log_reads_what_it_has(ardupilot_flight, tmp_path: Path) -> None:
+    """A log cut short (power lost in flight) gives the flight up to the cut: its last message, cut in
+    the middle, is dropped."""
+    data = ardupilot_flight.bin.read_bytes()
+    f = tmp_path / "cut.bin"
+    f.write_bytes(data[: len(data) * 2 // 3 + 17])
+    c = read_log(f)
+    full = read_log(ardupilot_flight.bin)
+    n = c["time"].size
+    assert 0.5 * full["time"].size < n < full["time"].size
+    np.testing.assert_array_equal(c["quat_w"][: n // 2], full["quat_w"][: n // 2])
+
+
+def test_bin_pwm_outside_the_mixer_range_is_refused(ardupilot_flight, tmp_path: Path) -> None:
+    from tailsitter_fmu.sitl.mixer import default_mixer_text
+
+    m = tmp_path / "narrow.toml"
+    m.write_text(default_mixer_text().replace("accept = [800, 2200]", "accept = [1200, 1800]"))
+    with pytest.raises(LogError, match=r"RCOU at t = [0-9.]+ s: SERVO3 \(omega1\) = 1[01][0-9][0-9] us"):
+        read_log(ardupilot_flight.bin, mixer=m)
+
+
+def test_bin_of_another_vehicle_is_refused(ardupilot_flight, tmp_path: Path) -> None:
+    data = ardupilot_flight.bin.read_bytes().replace(b"ArduPlane V4.5.7", b"ArduCopter V4.57")  # same length
+    (tmp_path / "copter.bin").write_bytes(data)
+    with pytest.raises(LogError, match="ArduCopter.*tail sitters fly ArduPlane"):
+        read_log(tmp_path / "copter.bin")
+
+
+# --- PX4 ------------------------------------------------------------------------------------------
+
+TOPICS = [
+    Topic("vehicle_attitude", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[4] q",
+                               "float[4] delta_q_reset", "uint8_t quat_reset_counter"]),
+    Topic("vehicle_local_position", ["uint64_t timestamp", "uint64_t timestamp_sample", "bool xy_valid",
+                                     "bool z_valid", "bool v_xy_valid", "bool v_z_valid", "float x", "float y",
+                                     "float z", "float vx", "float vy", "float vz", "double ref_lat",
+                                     "double ref_lon", "float ref_alt"]),
+    Topic("vehicle_angular_velocity", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[3] xyz",
+                                       "float[3] xyz_derivative"]),
+    Topic("sensor_combined", ["uint64_t timestamp", "float[3] gyro_rad", "uint32_t gyro_integral_dt",
+                              "int32_t accelerometer_timestamp_relative", "float[3] accelerometer_m_s2",
+                              "uint32_t accelerometer_integral_dt", "uint8_t accelerometer_clipping",
+                              "uint8_t gyro_clipping", "uint8_t accel_calibration_count",
+                              "uint8_t gyro_calibration_count"]),
+    Topic("actuator_motors", ["uint64_t timestamp", "uint64_t timestamp_sample", "uint16_t reversible_flags",
+                              "float[12] control"]),
+    Topic("actuator_servos", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[8] control"]),
+    Topic("vehicle_status", ["uint64_t timestamp", "uint64_t armed_time", "uint64_t takeoff_time",
+                             "uint8_t arming_state", "uint8_t nav_state", "uint8_t vehicle_type", "bool is_vtol",
+                             "bool is_vtol_tailsitter", "bool in_transition_mode", "bool in_transition_to_fw"]),
+    Topic("airspeed_validated", ["uint64_t timestamp", "float indicated_airspeed_m_s",
+                                 "float calibrated_airspeed_m_s", "float true_airspeed_m_s"]),
+]
+T0_US = 30_000_000   # PX4's clock at the flight's start (its boot 30 s earlier)
+
+
+def _mc(v: np.ndarray) -> np.ndarray:
+    """Fixed-wing body vectors (n, 3) of a tail sitter in PX4's multicopter frame."""
+    return np.stack([v[:, 2], v[:, 1], -v[:, 0]], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def px4_flight(tmp_path_factory: pytest.TempPathFactory):
+    """The transition scenario flown by the FMU and its controller, logged as PX4 logs a tail sitter."""
+    from tailsitter_fmu.flight import closed_loop, scenarios
+
+    r = closed_loop.run(scenarios.load("transition"), master="c").result
+    fw = {k: np.asarray(r[k], dtype=float) for k in r.dtype.names}
+    n = fw["time"].size
+    ts = (T0_US + np.round(fw["time"] * 1e6)).astype(np.int64)
+    q_mc = quat_mul(np.stack([fw[f"quat_{c}"] for c in "wxyz"], axis=-1), Q_MC_FW * np.array([1, -1, -1, -1]))
+    w_mc = _mc(np.stack([fw[k] for k in ("p", "q", "r")], axis=-1))
+    a_mc = _mc(np.stack([fw[f"accel_{c}"] for c in "xyz"], axis=-1))
+    motors = np.full((n, 12), np.nan)
+    motors[:, 0], motors[:, 1] = fw["omega1"] / -850.0, fw["omega2"] / 850.0
+    servos = np.zeros((n, 8))
+    servos[:, 0], servos[:, 1] = fw["delta1"] / 0.5, fw["delta2"] / 0.5
+    samples: dict[str, list[dict]] = {t.name: [] for t in TOPICS}
+    for i in range(n):
+        t = int(ts[i])
+        samples["vehicle_attitude"].append({"timestamp": t, "timestamp_sample": t, "q": q_mc[i]})
+        samples["vehicle_local_position"].append({
+            "timestamp": t, "timestamp_sample": t, "xy_valid": 1, "z_valid": 1, "v_xy_valid": 1, "v_z_valid": 1,
+            "x": fw["pos_n"][i], "y": fw["pos_e"][i], "z": fw["pos_d"][i], "vx": fw["vel_n"][i],
+            "vy": fw["vel_e"][i], "vz": fw["vel_d"][i], "ref_lat": 43.565, "ref_lon": 1.475, "ref_alt": 150.0})
+        samples["vehicle_angular_velocity"].append({"timestamp": t, "timestamp_sample": t, "xyz": w_mc[i]})
+        samples["sensor_combined"].append({"timestamp": t, "gyro_rad": w_mc[i], "gyro_integral_dt": 10000,
+                                           "accelerometer_m_s2": a_mc[i], "accelerometer_integral_dt": 10000})
+        samples["actuator_motors"].append({"timestamp": t, "timestamp_sample": t, "control": motors[i]})
+        samples["actuator_servos"].append({"timestamp": t, "timestamp_sample": t, "control": servos[i]})
+        if i % 5 == 0:
+            samples["airspeed_validated"].append({"timestamp": t, "indicated_airspeed_m_s": fw["airspeed"][i],
+                                                  "calibrated_airspeed_m_s": fw["airspeed"][i],
+                                                  "true_airspeed_m_s": fw["airspeed"][i]})
+    ph = fw["phase"].astype(int)
+    for i in range(n):
+        if i % 50 and ph[i] == ph[i - 1]:
+            continue   # PX4 publishes vehicle_status on a change and at 2 Hz
+        p = ph[i]
+        samples["vehicle_status"].append({
+            "timestamp": int(ts[i]), "armed_time": T0_US - 1_000_000, "arming_state": 2, "nav_state": 3,
+            "vehicle_type": 2 if p in (CODES["cruise"], CODES["back-transition"]) else 1, "is_vtol": 1,
+            "is_vtol_tailsitter": 1, "in_transition_mode": int(p in (CODES["transition"], CODES["back-transition"])),
+            "in_transition_to_fw": int(p == CODES["transition"])})
+    d = tmp_path_factory.mktemp("ulog")
+    path = write_ulog(d / "transition.ulg", TOPICS, samples, info={"sys_name": "PX4", "ver_hw": "SITL"},
+                      params={"VT_TYPE": 0, "SYS_AUTOSTART": 13200}, start_us=T0_US - 1_000_000)
+    return SimpleNamespace(path=path, truth=fw, samples=samples, q_mc=q_mc)
+
+
+def test_ulog_is_a_ulog_for_pyulog(px4_flight) -> None:
+    """PX4's parser reads the written file whole: every topic, every sample, no corruption."""
+    from pyulog import ULog
+
+    u = ULog(str(px4_flight.path))
+    assert not u.file_corruption
+    got = {d.name: d.data["timestamp"].size for d in u.data_list}
+    assert got == {k: len(v) for k, v in px4_flight.samples.items()}
+    assert u.msg_info_dict["sys_name"] == "PX4" and u.initial_parameters["VT_TYPE"] == 0
+
+
+def test_ulog_gives_back_the_flight(px4_flight) -> None:
+    """The reader recovers the FMU's flight from PX4's frames and units to float32 round-off: the
+    multicopter attitude frame turned into the FMU's fixed-wing axes, the normalised actuator commands
+    into propeller speeds and deflections, the VTOL state into the scenario's phases."""
+    c, fw = read_log(px4_flight.path), px4_flight.truth
+    assert list(c) == list(COLUMNS)
+    np.testing.assert_allclose(c["time"], T0_US * 1e-6 + fw["time"], atol=1e-6)
+    assert np.max(_angle(_q(c), np.stack([fw[f"quat_{k}"] for k in "wxyz"], -1))) < 1e-4   # deg
+    for k, tol in (("pos_n", 1e-4), ("pos_e", 1e-4), ("pos_d", 1e-4), ("vel_n", 1e-5), ("vel_d", 1e-5),
+                   ("p", 1e-6), ("q", 1e-6), ("r", 1e-6), ("accel_x", 1e-5), ("accel_z", 1e-5), ("omega1", 1e-3),
+                   ("omega2", 1e-3), ("delta1", 1e-7), ("delta2", 1e-7)):
+        np.testing.assert_allclose(c[k], fw[k], atol=tol * max(1.0, np.max(np.abs(fw[k]))), err_msg=k)
+    for k in ("roll", "pitch", "yaw"):
+        np.testing.assert_allclose(np.sin(c[k]), np.sin(fw[k]), atol=1e-5, err_msg=k)
+    i = np.arange(0, fw["time"].size, 5)[: c["airspeed"].size // 5]
+    np.testing.assert_allclose(c["airspeed"][i], fw["airspeed"][i], rtol=1e-6)
+    np.testing.assert_array_equal(c["phase"], fw["phase"])
+    assert set(np.unique(c["phase"]).astype(int)) == {CODES[n] for n in ("hover", "transition", "cruise",
+                                                                          "back-transition")}
+    assert np.all(c["mode"] == 3) and np.all(c["armed"] == 1)
+
+
+def test_ulog_frame_is_px4_fixed_wing_recipe(px4_flight) -> None:
+    """The tail sitter's fixed-wing attitude is what PX4's fixed-wing attitude controller makes of the
+    multicopter rotation matrix R: its z column becomes x with the sign changed, its x column becomes z."""
+    from viewer.frames import quat_to_matrix
+
+    c = read_log(px4_flight.path)
+    R = quat_to_matrix(px4_flight.q_mc)
+    adapted = R.copy()
+    adapted[:, :, 0], adapted[:, :, 2] = -R[:, :, 2], R[:, :, 0]
+    np.testing.assert_allclose(quat_to_matrix(_q(c)), adapted, atol=1e-6)
+
+
+def _ulog_without(px4_flight, tmp_path: Path, topic: str) -> Path:
+    keep = [t for t in TOPICS if t.name != topic]
+    return write_ulog(tmp_path / f"no-{topic}.ulg", keep, px4_flight.samples, params={"VT_TYPE": 0})
+
+
+@pytest.mark.parametrize("topic", ["vehicle_status", "vehicle_attitude", "vehicle_local_position"])
+def test_ulog_without_a_topic_is_refused_naming_it(px4_flight, tmp_path: Path, topic: str) -> None:
+    with pytest.raises(LogError, match=rf"no {topic} messages"):
+        read_log(_ulog_without(px4_flight, tmp_path, topic))
+
+
+def test_ulog_without_actuator_commands_is_refused(px4_flight, tmp_path: Path) -> None:
+    keep = [t for t in TOPICS if t.name not in ("actuator_motors", "actuator_servos")]
+    f = write_ulog(tmp_path / "noact.ulg", keep, px4_flight.samples)
+    with pytest.raises(LogError, match="actuator commands are not in the log"):
+        read_log(f)
+
+
+def test_ulog_command_out_of_range_is_refused(px4_flight, tmp_path: Path) -> None:
+    s = dict(px4_flight.samples)
+    servos = [dict(m) for m in s["actuator_servos"]]
+    servos[100] = {**servos[100], "control": [1.5] + [0.0] * 7}
+    s["actuator_servos"] = servos
+    f = write_ulog(tmp_path / "wild.ulg", TOPICS, s)
+    with pytest.raises(LogError, match=r"actuator_servos.control\[0\] \(delta1\) = 1.5 at t = 31.000 s"):
+        read_log(f)
+
+
+def test_ulog_damaged_files_are_refused(px4_flight, tmp_path: Path) -> None:
+    data = px4_flight.path.read_bytes()
+    cases = {"header.ulg": data[:12], "flip.ulg": data[:400] + bytes([data[400] ^ 0xFF]) + data[401:]}
+    for name, content in cases.items():
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(LogError, match=name.replace(".", r"\.")):
+            read_log(tmp_path / name)
+
+
+def test_ulog_actuator_map_file_errors_are_named(tmp_path: Path) -> None:
+    from tailsitter_fmu.logs.px4_mixer import default_map_text, load_actuator_map
+
+    m = load_actuator_map(None)
+    assert m.motor == (1, 2) and m.omega_gain == (-850.0, 850.0) and m.delta_gain == (0.5, 0.5)
+    for old, new, msg in (("motor = 2", "motor = 1", "read the same output"), ("servo = 1", "servo = 9", "1..8"),
+                          ("direction = 1", "direction = 2", "must be 1 or -1"),
+                          ("omega_at_max = 850.0  #", "omega_at_max = -850.0  #", "> 0")):
+        f = tmp_path / "m.toml"
+        f.write_text(default_map_text().replace(old, new, 1))
+        with pytest.raises(LogError, match=msg):
+            load_actuator_map(f)
