@@ -410,3 +410,27 @@ def test_ulog_actuator_map_file_errors_are_named(tmp_path: Path) -> None:
         f.write_text(default_map_text().replace(old, new, 1))
         with pytest.raises(LogError, match=msg):
             load_actuator_map(f)
+
+
+# --- the viewer -----------------------------------------------------------------------------------
+
+def test_viewer_loads_logs_like_a_result(ardupilot_flight, px4_flight, tmp_path: Path) -> None:
+    """`python -m viewer flight.bin` / upload: a log is a trajectory with the result's columns, on the
+    SITL bridge's timeline (ArduPilot's clock); a damaged upload is refused naming the uploaded file,
+    never the private temp file."""
+    from viewer.loading import LoadError as ViewerLoadError
+    from viewer.loading import load_trajectory, parse_trajectory
+    from viewer.runs import RunSet
+
+    t = load_trajectory(ardupilot_flight.bin)
+    assert t.name == ardupilot_flight.bin.name and t.has(*COLUMNS)
+    up = parse_trajectory(ardupilot_flight.bin.read_bytes(), "upload.bin")
+    np.testing.assert_array_equal(up["pos_n"], t["pos_n"])
+    u = parse_trajectory(px4_flight.path.read_bytes(), "px4.ulg")
+    assert u.has("omega1", "phase") and abs(u.t0 - T0_US * 1e-6) < 1e-6
+    runs = RunSet([load_trajectory(ardupilot_flight.csv), t])
+    assert runs.t0 < 1.0 and abs(runs.t1 - t.t1) < 1.0   # one timeline: the bridge's CSV starts at boot
+    bad = ardupilot_flight.bin.read_bytes()[:3] + bytes(5000)
+    with pytest.raises(ViewerLoadError, match=r"^mine\.bin: ") as e:
+        parse_trajectory(bad, "mine.bin")
+    assert "viewer-log-" not in str(e.value)

@@ -1,4 +1,4 @@
-"""Command line: ``python -m viewer RESULT.csv [MORE.csv ...] [--envelope E.csv] [--params FILE] [--port N] [--host H]``."""
+"""Command line: ``python -m viewer RESULT.csv|FLIGHT.bin|FLIGHT.ulg [MORE ...] [--envelope E.csv] [--params FILE] [--port N] [--host H]``."""
 
 from __future__ import annotations
 
@@ -19,10 +19,11 @@ from .vehicle import GeometryError, VehicleGeometry
 def build_parser() -> argparse.ArgumentParser:
     prog = "tailsitter-viewer" if Path(sys.argv[0]).stem == "tailsitter-viewer" else "python -m viewer"
     ap = argparse.ArgumentParser(prog=prog, description=(
-        "3D web viewer of tail-sitter flights (FMPy CSV or structured .npy): playback, HUD, plots of any "
+        "3D web viewer of tail-sitter flights (FMPy CSV, structured .npy, ArduPilot .bin or PX4 .ulg logs): playback, HUD, plots of any "
         "signal against its setpoint, several runs compared on one timeline, the trim envelope linked to "
         "the flight, offline HTML export."))
-    ap.add_argument("result", nargs="+", help="trajectory file(s): FMPy CSV (write_csv) or .npy structured array; "
+    ap.add_argument("result", nargs="+", help="trajectory file(s): FMPy CSV (write_csv), .npy structured array, or a flight log "
+                    "(ArduPilot DataFlash .bin, PX4 ULog .ulg; docs/logs.md); "
                     f"the first is the primary run, the others (up to {MAX_RUNS} in all) are compared with it")
     ap.add_argument("--envelope", metavar="ENVELOPE.csv", help="trim envelope CSV (theta_deg, airspeed, omega, delta_deg, ...)")
     ap.add_argument("--params", metavar="FILE", help="vehicle parameter file (TOML or JSON) for the geometry")

@@ -1,4 +1,9 @@
-"""Loading trajectories (FMPy CSV or structured .npy) and trim envelopes, with clear errors.
+"""Loading trajectories (FMPy CSV, structured .npy, or a real flight log: ArduPilot .bin, PX4 .ulg)
+and trim envelopes, with clear errors.
+
+A flight log is recognised by its first bytes and read by tailsitter_fmu.logs (docs/logs.md) into the
+same columns as a result CSV: its time is the autopilot's clock since boot (an ArduPilot SITL log then
+shares the SITL bridge's timeline), its flight modes become phases.
 
 The same functions serve the command line (a path) and the browser upload (bytes): every problem
 is raised as :class:`LoadError` whose message says what is wrong and where, never a traceback.
@@ -131,7 +136,7 @@ def _read(path: str | Path) -> bytes:
 def _decode_text(data: bytes, name: str) -> str:
     if b"\x00" in data[:65536]:
         raise LoadError(f"{name}: this is a binary file, not a CSV (expected FMPy's CSV with a header line "
-                        f"\"time\",\"pos_n\",... or a structured .npy array)")
+                        f"\"time\",\"pos_n\",..., a structured .npy array, an ArduPilot .bin or a PX4 .ulg log)")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -264,10 +269,33 @@ def trajectory_from_array(arr: np.ndarray, name: str) -> Trajectory:
     return _check_trajectory(cols, name)
 
 
+def _from_log(path: str | Path, name: str) -> Trajectory:
+    from tailsitter_fmu.logs import LogError, read_log
+
+    try:
+        cols = read_log(path)
+    except LogError as e:
+        raise LoadError(str(e).replace(str(path), name)) from None
+    return _check_trajectory(cols, name)
+
+
+def _log_bytes(data: bytes, name: str) -> Trajectory:
+    """A flight log uploaded as bytes: its readers need a file, so it goes through a private temp file."""
+    with tempfile.TemporaryDirectory(prefix="viewer-log-") as d:
+        tmp = Path(d) / "flight.log"
+        tmp.write_bytes(data)
+        return _from_log(tmp, name)
+
+
 def parse_trajectory(data: bytes, name: str) -> Trajectory:
-    """Parse trajectory bytes (FMPy CSV or structured .npy) into a :class:`Trajectory`."""
+    """Parse trajectory bytes (FMPy CSV, structured .npy, ArduPilot .bin or PX4 .ulg) into a
+    :class:`Trajectory`."""
+    from tailsitter_fmu.logs import log_kind
+
     if len(data) == 0:
         raise LoadError(f"{name}: the file is empty")
+    if log_kind(data[:8]) is not None:
+        return _log_bytes(data, name)
     if data.startswith(NPY_MAGIC):
         return _check_trajectory(_from_npy(data, name), name)
     cols, _ = _parse_csv(_decode_text(data, name), name,
@@ -276,8 +304,25 @@ def parse_trajectory(data: bytes, name: str) -> Trajectory:
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
-    """Read a trajectory file from disk."""
-    return parse_trajectory(_read(path), Path(path).name)
+    """Read a trajectory file from disk (a flight log straight from its file)."""
+    from tailsitter_fmu.logs import log_kind
+
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            head = f.read(8)
+    except OSError:
+        head = b""   # _read names the problem
+    if log_kind(head) is not None:
+        _read_size_check(p)
+        return _from_log(p, p.name)
+    return parse_trajectory(_read(path), p.name)
+
+
+def _read_size_check(p: Path) -> None:
+    size = p.stat().st_size
+    if size > MAX_BYTES:
+        raise LoadError(f"{str(p)!r} is {size / 1e6:.0f} MB, larger than the {MAX_BYTES // 2**20} MB limit")
 
 
 def _check_envelope_columns(cols: dict[str, FloatArray], name: str) -> None:
