@@ -58,15 +58,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (logger) logger(env, name, fmi2Error, "logStatusError", "%s", "fmi2Instantiate: this FMU has no Model Exchange");
         return NULL;
     }
-    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        if (logger) {
-            char buf[256];
-            snprintf(buf, sizeof buf, "fmi2Instantiate: GUID '%s' does not match this binary's '%s'",
-                     fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
-            logger(env, name, fmi2Error, "logStatusError", "%s", buf);
-        }
+    if (!fmuGUID) {
+        if (logger) logger(env, name, fmi2Error, "logStatusError", "%s", "fmi2Instantiate: fmuGUID is NULL");
         return NULL;
     }
+    const int exported = strcmp(fmuGUID, MODEL_GUID) != 0;   /* tailsitter-fmu export: fmu_start.c */
     fmi2CallbackAllocateMemory alloc = functions ? functions->allocateMemory : NULL;
     fmi2CallbackFreeMemory free_mem = functions ? functions->freeMemory : NULL;
     FmuInstance *c = fmu_create(name, "fmi2", fmuType == fmi2ModelExchange, layer_log, (FmuAnyFn)logger, env, alloc,
@@ -75,10 +71,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (logger) logger(env, name, fmi2Error, "logStatusError", "%s", "fmi2Instantiate: out of memory");
         return NULL;
     }
-    if (FMU_MODEL.load_resources) {   /* a file: URI; the model only needs it when it reads resources */
+    if (exported || FMU_MODEL.load_resources) {   /* a file: URI */
         char dir[4096];
         const char *path = fmu_path_from_uri(fmuResourceLocation, dir, sizeof dir);
-        if (fmu_load_resources(c, "fmi2Instantiate", path) != FMU_OK) {
+        if ((exported && fmu_load_start_values(c, "fmi2Instantiate", path, fmuGUID) != FMU_OK) ||
+            fmu_load_resources(c, "fmi2Instantiate", path) != FMU_OK) {
             fmu_free(c);
             return NULL;
         }

@@ -54,12 +54,12 @@ static fmi3Instance instantiate(const char *fn, fmi3String instanceName, fmi3Str
         if (logger) logger(env, fmi3Error, "logStatusError", buf);
         return NULL;
     }
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
-        snprintf(buf, sizeof buf, "%s: instantiationToken '%s' does not match this binary's '%s'", fn,
-                 instantiationToken ? instantiationToken : "(null)", MODEL_GUID);
+    if (!instantiationToken) {
+        snprintf(buf, sizeof buf, "%s: instantiationToken is NULL", fn);
         if (logger) logger(env, fmi3Error, "logStatusError", buf);
         return NULL;
     }
+    const int exported = strcmp(instantiationToken, MODEL_GUID) != 0;   /* tailsitter-fmu export: fmu_start.c */
     FmuInstance *c = fmu_create(instanceName, "fmi3", is_me, layer_log, (FmuAnyFn)logger, env, NULL, NULL, STATE_NAMES);
     if (!c) {
         snprintf(buf, sizeof buf, "%s: out of memory", fn);
@@ -67,7 +67,9 @@ static fmi3Instance instantiate(const char *fn, fmi3String instanceName, fmi3Str
         return NULL;
     }
     c->has_time_variable = 1;
-    if (fmu_load_resources(c, fn, resourcePath) != FMU_OK) {   /* FMI 3: a native path, or NULL */
+    /* FMI 3: a native path, or NULL */
+    if ((exported && fmu_load_start_values(c, fn, resourcePath, instantiationToken) != FMU_OK) ||
+        fmu_load_resources(c, fn, resourcePath) != FMU_OK) {
         fmu_free(c);
         return NULL;
     }

@@ -68,9 +68,9 @@ void fmu_release(const FmuInstance *c, void *p) {
 /* ---- helpers ------------------------------------------------------------------------------ */
 
 static void reset_values(FmuInstance *c) {
-    memcpy(c->real, REAL_START, sizeof c->real);
+    memcpy(c->real, c->real_start, sizeof c->real);
 #if N_INTEGER > 0
-    memcpy(c->integer, INTEGER_START, sizeof(int) * N_INTEGER);
+    memcpy(c->integer, c->integer_start, sizeof(int) * N_INTEGER);
 #endif
     c->time = 0.0;
     c->start_time = 0.0;
@@ -142,9 +142,15 @@ FmuInstance *fmu_create(const char *name, const char *api, int is_me, FmuLogFn l
     c->log_on[LOG_CALLS] = 0;
     c->state = ST_INSTANTIATED;
     c->is_me = is_me;
+    memcpy(c->real_start, REAL_START, sizeof c->real_start);
+#if N_INTEGER > 0
+    memcpy(c->integer_start, INTEGER_START, sizeof(int) * N_INTEGER);
+#endif
     reset_values(c);
     return c;
 }
+
+void fmu_restart_values(FmuInstance *c) { reset_values(c); }
 
 static int hex_digit(char ch) {
     if (ch >= '0' && ch <= '9') return ch - '0';

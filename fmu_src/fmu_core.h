@@ -66,6 +66,8 @@ typedef struct FmuInstance {
     int has_time_variable;         /* FMI 3: VR_TIME is the independent variable `time` */
     double real[N_REAL];
     int integer[FMU_DIM(N_INTEGER)];
+    double real_start[N_REAL];     /* the start values: the table's, or an exported FMU's (fmu_start.c) */
+    int integer_start[FMU_DIM(N_INTEGER)];
     double x[FMU_DIM(N_STATES)];
     double x_backup[FMU_DIM(N_STATES)];
     double time;
@@ -89,6 +91,15 @@ const char *fmu_path_from_uri(const char *uri, char *buf, size_t len);
 /* Loads the model's resources (if it has any) from a native directory path; FMU_ERROR with a log line. */
 FmuStatus fmu_load_resources(FmuInstance *c, const char *fn, const char *resource_dir);
 void fmu_free(FmuInstance *c);
+/* An exported FMU (its token is not MODEL_GUID): its start values from <resource_dir>/start_values.dat
+ * (fmu_start.c), then the instance reset to them and the model's parameter check on them; FMU_ERROR
+ * with a log line naming the problem, the instance unchanged. */
+FmuStatus fmu_load_start_values(FmuInstance *c, const char *fn, const char *resource_dir, const char *token);
+/* The parser behind it (no I/O, no allocation): 0, or 1 with a message. */
+int fmu_parse_start_values(const unsigned char *buf, size_t size, const char *token, double *real_start,
+                           int *integer_start, char *msg, size_t len);
+/* The instance's values back to its start values (as after instantiation). */
+void fmu_restart_values(FmuInstance *c);
 void *fmu_alloc(const FmuInstance *c, size_t size);   /* zeroed, through the importer's allocator if any */
 void fmu_release(const FmuInstance *c, void *p);
 

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / "fmu_src"
 
 # The model-independent C files every FMU carries, and the FMI layer of each version.
-CORE_SOURCES: tuple[str, ...] = ("fmu_core.c",)
+CORE_SOURCES: tuple[str, ...] = ("fmu_core.c", "fmu_start.c")
 CORE_HEADERS: tuple[str, ...] = ("fmu_core.h", "fmu_model.h")
 LAYER_SOURCE: dict[int, str] = {2: "fmi2.c", 3: "fmi3.c"}
 
@@ -79,12 +79,14 @@ VEHICLE_HEADERS: tuple[str, ...] = ("vehicle.h", "vehicle_eqs.h")
 
 
 def vehicle_generated(with_value_references: bool) -> dict[str, str]:
-    """vehicle_params.h for a model that uses the vehicle code (vehicle.c, vehicle_eqs.h)."""
+    """vehicle_params.h for a model that uses the vehicle code (vehicle.c, vehicle_eqs.h), and the core's
+    start_format.h (every model's core reads an exported start-value file, fmu_start.c)."""
     from tailsitter_fmu import variables as V
 
-    from .cheaders import vehicle_params_header
+    from .cheaders import start_format_header, vehicle_params_header
 
-    return {"vehicle_params.h": vehicle_params_header(V.VEHICLE_PARAMETERS, with_value_references)}
+    return {"vehicle_params.h": vehicle_params_header(V.VEHICLE_PARAMETERS, with_value_references),
+            "start_format.h": start_format_header()}
 
 
 def tailsitter() -> ModelSpec:
