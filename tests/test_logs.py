@@ -434,3 +434,90 @@ def test_viewer_loads_logs_like_a_result(ardupilot_flight, px4_flight, tmp_path:
     with pytest.raises(ViewerLoadError, match=r"^mine\.bin: ") as e:
         parse_trajectory(bad, "mine.bin")
     assert "viewer-log-" not in str(e.value)
+
+
+def test_viewer_in_a_browser_shows_the_log_flying(ardupilot_flight, artifacts_dir: Path) -> None:
+    """`python -m viewer flight.bin` in headless chromium: the flight charts draw the log's curves in
+    their series colours, the vehicle moves along the logged flight (hovering at the start, tens of
+    metres away in cruise); the SITL truth added to compare is a second run on the same timeline."""
+    import time
+
+    import viser
+
+    from viewer.app import ViewerApp
+    from viewer.browser import CANVAS, BrowserMissing, browser_page, chromium_path, colour_pixels, element_image, \
+        png_array, wait_live
+    from viewer.cli import load_params
+    from viewer.export import free_port
+    from viewer.loading import load_trajectory
+    from viewer.scene import from_scene
+    from viewer.vehicle import VehicleGeometry
+
+    try:
+        chromium_path()
+    except BrowserMissing as e:
+        pytest.fail(str(e))
+    log = load_trajectory(ardupilot_flight.bin)
+    port = free_port()
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    params = load_params(None)
+    app = ViewerApp(server, [log], VehicleGeometry.from_parameters(params), None, source=ardupilot_flight.bin,
+                    params=params)
+
+    def wait(cond, what: str, timeout: float = 20.0) -> None:
+        t0 = time.perf_counter()
+        while not cond():
+            assert time.perf_counter() - t0 < timeout, f"timed out waiting for {what}"
+            time.sleep(0.05)
+
+    def at(t: float) -> None:
+        s.seek(t)
+        wait(lambda: (v := page.evaluate("() => window.__tsv && window.__tsv.last ? window.__tsv.last.t : null"))
+             is not None and abs(v - t) < 1e-6, f"the overlay at {t}")
+        page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+        time.sleep(0.6)
+
+    def chart(k: int) -> np.ndarray:
+        return element_image(page.locator(".tsv-chart-flight").nth(k))
+
+    try:
+        with browser_page(1280, 800) as page:
+            page.goto(f"http://127.0.0.1:{port}")
+            wait_live(server, page, timeout=40.0)
+            s = app.session()
+            page.wait_for_selector(".tsv-chart-flight canvas", timeout=20000)
+            if s.playback.playing:
+                s.toggle_play()
+            at(45.0)   # hovering after take-off
+            hover_pos = from_scene(s.views[0].vehicle.frame.position).copy()
+            hover_img = png_array(page.locator(CANVAS).screenshot())
+            at(70.0)   # cruise on the circuit
+            page.screenshot(path=str(artifacts_dir / "viewer_ardupilot_log.png"))
+            cruise_pos = from_scene(s.views[0].vehicle.frame.position).copy()
+            cruise_img = png_array(page.locator(CANVAS).screenshot())
+            i = int(np.argmin(np.abs(log.time - 70.0)))
+            np.testing.assert_allclose(cruise_pos, s.app.runs.primary.sampler.pos_view[i], atol=0.05)
+            assert np.linalg.norm(cruise_pos - hover_pos) > 30.0, (hover_pos, cruise_pos)
+            changed = np.count_nonzero(np.abs(cruise_img.astype(int) - hover_img.astype(int)).max(axis=2) > 40)
+            assert changed > 2000, changed
+            cols = page.evaluate("() => window.__tsv.dock.cards.map(c => c.signals.filter(n => n !== 'alpha')"
+                                 ".map(n => window.__tsv.dock.colorOf(c, n)))")   # (a log has no alpha)
+            assert len(cols) >= 4
+            for k, colours in enumerate(cols):   # (a curve may run under another: delta1 under delta2)
+                counts = [colour_pixels(chart(k), c, 45) for c in dict.fromkeys(colours)]
+                assert sum(counts) > 80 and min(counts) > 5, f"chart {k}: curve pixels {counts} in {colours}"
+            # the SITL bridge's truth, added to compare: one timeline, its curves in the lighter shade
+            page.locator(f'[id="file_upload_{s.panels.add_upload._impl.uuid}"]').set_input_files(
+                str(ardupilot_flight.csv))
+            wait(lambda: len(app.runs) == 2 and page.evaluate("() => window.__tsv.data.runs.length") == 2,
+                 "the second run", timeout=60.0)
+            assert app.runs.t0 < 0.1 and abs(app.runs.t1 - log.t1) < 1.0
+            at(70.0)
+            page.screenshot(path=str(artifacts_dir / "viewer_ardupilot_log_vs_truth.png"))
+            k = page.evaluate("() => window.__tsv.dock.cards.findIndex(c => c.signals.includes('airspeed'))")
+            light = page.evaluate(f"() => window.__tsv.lighten(window.__tsv.dock.colorOf("
+                                  f"window.__tsv.dock.cards[{k}], 'airspeed'), 0.45)")
+            assert colour_pixels(chart(k), light, 25) > 40, "the truth is not overlaid"
+    finally:
+        app.close()
+        server.stop()
