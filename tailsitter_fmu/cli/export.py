@@ -74,8 +74,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--base {args.base}: an FMI {r.fmi_version}.0 FMU, but FMI {'3.0' if args.fmi3 else '2.0'} "
                         "was asked")
     print(f"wrote {r.path} (FMI {r.fmi_version}.0, GUID {r.token}; binaries: {', '.join(r.platforms) or 'none'})")
+    from ..variables import BY_NAME
+
     for k, (d, v) in sorted(r.changed.items()):
-        print(f"  {k} = {v!r} (default {d!r})")
+        f = (lambda x: str(int(x))) if BY_NAME[k].type == "Integer" else repr
+        print(f"  {k} = {f(v)} (default {f(d)})")
     if not r.changed:
         print("  every start value is the default")
     return 0

@@ -89,13 +89,10 @@ def _fields(d: dict[str, np.ndarray], name: str, n: int) -> tuple[str, ...]:
 
 
 def _tailsitter(log: _Log, status: dict[str, np.ndarray]) -> bool:
-    if "is_vtol_tailsitter" in status:
-        return bool(np.any(status["is_vtol_tailsitter"]))
-    vt = log.u.initial_parameters.get("VT_TYPE")
-    if vt is None:
-        raise LogError(f"{log.path}: vehicle_status has no is_vtol_tailsitter and no VT_TYPE parameter: "
-                       "cannot tell whether the attitude is in a tail sitter's multicopter frame")
-    return int(vt) == 0 and int(log.u.initial_parameters.get("SYS_AUTOSTART", 0)) != 0
+    if "is_vtol_tailsitter" not in status:
+        raise LogError(f"{log.path}: vehicle_status has no is_vtol_tailsitter (PX4 before 1.9?): cannot tell "
+                       "whether the attitude is a tail sitter's multicopter frame")
+    return bool(np.any(status["is_vtol_tailsitter"]))
 
 
 def _to_fw(v: FloatArray) -> FloatArray:
