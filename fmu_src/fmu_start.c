@@ -51,6 +51,14 @@ static int text_at(const unsigned char *buf, size_t end, size_t *pos, const char
 
 static int same(const char *s, size_t n, const char *z) { return strlen(z) == n && memcmp(s, z, n) == 0; }
 
+/* A text of the file for a message: at most 60 characters, anything but printable ASCII as '?'. */
+static const char *shown(const char *s, size_t n, char *out) {
+    size_t k = 0;
+    for (; k < n && k < 60; k++) out[k] = (s[k] >= 0x20 && s[k] < 0x7f) ? s[k] : '?';
+    out[k] = '\0';
+    return out;
+}
+
 int fmu_parse_start_values(const unsigned char *buf, size_t size, const char *token, double *real_start,
                            int *integer_start, char *msg, size_t len) {
     const size_t head = sizeof START_MAGIC - 1 + 8;
@@ -75,14 +83,15 @@ int fmu_parse_start_values(const unsigned char *buf, size_t size, const char *to
         snprintf(msg, len, "the tokens run past the end of the file");
         return 1;
     }
+    char text[61];
     if (!same(base, nb, MODEL_GUID)) {
-        snprintf(msg, len, "written for the binary '%.*s', this binary is '%s' (export again from this build)",
-                 (int)(nb > 80 ? 80 : nb), base, MODEL_GUID);
+        snprintf(msg, len, "written for the binary '%s', this binary is '%s' (export again from this build)",
+                 shown(base, nb, text), MODEL_GUID);
         return 1;
     }
     if (!token || !same(tok, nt, token)) {
-        snprintf(msg, len, "it belongs to the FMU '%.*s', not to '%s' (the modelDescription and the file differ)",
-                 (int)(nt > 80 ? 80 : nt), tok, token ? token : "(null)");
+        snprintf(msg, len, "it belongs to the FMU '%s', not to '%s' (the modelDescription and the file differ)",
+                 shown(tok, nt, text), token ? token : "(null)");
         return 1;
     }
     uint32_t expected = 0;
@@ -116,8 +125,8 @@ int fmu_parse_start_values(const unsigned char *buf, size_t size, const char *to
         const double v = rd_f64(buf + pos);
         pos += 8;
         if (kind != (is_real ? 'r' : 'i') || vr != want_vr || !same(name, nn, want)) {
-            snprintf(msg, len, "entry %u is '%.*s' (%s, value reference %u), the model's parameter %u is '%s' "
-                     "(%s, value reference %u)", (unsigned)k + 1, (int)(nn > 60 ? 60 : nn), name,
+            snprintf(msg, len, "entry %u is '%s' (%zu characters, %s, value reference %u), the model's parameter %u "
+                     "is '%s' (%s, value reference %u)", (unsigned)k + 1, shown(name, nn, text), nn,
                      kind == 'r' ? "Real" : kind == 'i' ? "Integer" : "unknown kind", (unsigned)vr, (unsigned)k + 1,
                      want, is_real ? "Real" : "Integer", want_vr);
             return 1;

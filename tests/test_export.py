@@ -10,6 +10,7 @@ with a message (a fuzz of the file against the Python reader's verdict).
 from __future__ import annotations
 
 import dataclasses
+import os
 import random
 import shutil
 import struct
@@ -25,6 +26,7 @@ from fmpy import read_model_description, simulate_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parent / "c"))   # cdriver
 sys.path.insert(0, str(ROOT))
 from flight_cases import CASES, COMPARED, STEP, STOP  # noqa: E402
 
@@ -291,3 +293,63 @@ def test_an_export_is_not_a_base(exported, tmp_path: Path) -> None:
     with pytest.raises(ExportError, match="already an exported FMU"):
         export_fmu({}, exported[0], tmp_path / "again.fmu")
     assert not (tmp_path / "again.fmu").exists()
+
+
+def test_start_file_fuzz_under_asan_and_ubsan(tmp_path: Path) -> None:
+    """The same kind of damaged files, read by an ASan + UBSan build of the binary through a C importer
+    (tests/c/start_driver.c): no memory or undefined-behaviour error, every allocation freed, each file
+    accepted exactly when the Python reader and the parameter check accept it, with its mass."""
+    import cdriver
+
+    from tailsitter_fmu.parameters import ParameterError, check
+
+    fmu = cdriver.build_fmu(tmp_path / "TailSitter.fmu", sanitize=True)
+    u = cdriver.extract(fmu, tmp_path / "unpacked")
+    exe = cdriver.compile_c(cdriver.HERE / "start_driver.c", tmp_path / "start_driver", include=[u / "sources"],
+                            sanitize=True)
+    out = export_fmu(VEHICLE, fmu, tmp_path / "Exported.fmu")
+    data = zipfile.ZipFile(out.path).read(RESOURCE)
+    rng = random.Random(2020)
+    dirs, expected = [], []
+    for i in range(200):
+        b = bytearray(data)
+        for _ in range(rng.randint(1, 3)):
+            op = rng.choice(("flip", "cut", "insert", "len")) if len(b) > 8 else "insert"
+            if op == "flip":
+                b[rng.randrange(len(b) - 4)] ^= 1 << rng.randrange(8)
+            elif op == "cut":
+                del b[rng.randrange(len(b)):]
+            elif op == "insert":
+                k = rng.randrange(len(b) + 1)
+                b[k:k] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 9)))
+            else:   # a length byte (token or name) set to a random value: reads past the end if unchecked
+                cand = [m for m in range(16, len(b) - 4) if 0 < b[m] < 40]
+                if cand:
+                    b[rng.choice(cand)] = rng.randrange(256)
+        if len(b) > 4 and i % 4:
+            b = bytearray(_recrc(bytes(b)))
+        d = tmp_path / f"r{i:03d}"
+        d.mkdir()
+        (d / "start_values.dat").write_bytes(bytes(b))
+        dirs.append(str(d))
+        try:
+            sv = read_start_values(bytes(b))
+            ok = sv.token == out.token
+            if ok:
+                check(sv.values)
+            expected.append(sv.values["mass"] if ok else None)
+        except (StartValuesError, ParameterError):
+            expected.append(None)
+    so = u / "binaries" / "linux64" / "TailSitter.so"
+    proc = subprocess.run([str(exe), str(so), out.token, *dirs], capture_output=True, text=True, errors="replace", timeout=600,
+                          env={**os.environ, **cdriver.ASAN_ENV})
+    assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:])
+    assert not any(m in proc.stderr for m in cdriver.SANITIZER_MARKERS), proc.stderr[-3000:]
+    lines = proc.stdout.splitlines()
+    assert len(lines) == len(dirs)
+    for line, want in zip(lines, expected):
+        if want is None:
+            assert line.startswith("ERR fmi2Instantiate: "), line
+        else:
+            assert line == f"OK {want!r}" or float(line.split()[1]) == want, line
+    assert sum(e is None for e in expected) > 100 and sum(e is not None for e in expected) >= 1
