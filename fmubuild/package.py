@@ -14,7 +14,7 @@ from pathlib import Path
 
 from . import binaries, md2, md3
 from .cheaders import config_header, variables_header
-from .spec import SRC, ModelSpec
+from .spec import SRC, ModelSpec, generated_headers
 from .toolchains import HOST, TARGETS, ToolchainError, compile_library
 
 # What each platform's binary may depend on: its C library and nothing else.
@@ -58,7 +58,7 @@ def model_guid(spec: ModelSpec, fmi_version: int, src_dir: Path = SRC) -> str:
     h = hashlib.sha256(f"FMI {fmi_version}.0 {spec.identifier}\n".encode())
     for v in spec.variables:
         h.update(repr(v).encode())
-    for name, text in sorted(spec.generated.items()):
+    for name, text in sorted(generated_headers(spec).items()):
         h.update(f"{name}\n{text}".encode())
     for name in spec.c_files(fmi_version) + spec.h_files():
         try:
@@ -122,7 +122,7 @@ def build_fmu(spec: ModelSpec, fmi_version: int, out: Path, platforms: tuple[str
         gen.mkdir()
         (gen / "variables.h").write_text(variables_header(spec, guid))
         (gen / "fmu_config.h").write_text(config_header(spec))
-        for name, text in spec.generated.items():
+        for name, text in generated_headers(spec).items():
             (gen / name).write_text(text)
         pkg = t / "fmu"
         for d in ("binaries", "sources", "documentation"):
@@ -168,7 +168,7 @@ def build_fmu(spec: ModelSpec, fmi_version: int, out: Path, platforms: tuple[str
             (pkg / "sources" / "buildDescription.xml").write_text(md3.build_description(spec))
         for s in sources + [src_dir / h for h in spec.h_files()]:
             shutil.copy2(s, pkg / "sources" / s.name)
-        for g in ("variables.h", "fmu_config.h", *spec.generated):
+        for g in ("variables.h", "fmu_config.h", *generated_headers(spec)):
             shutil.copy2(gen / g, pkg / "sources" / g)
         if spec.documentation:
             (pkg / "documentation" / "index.html").write_text(spec.documentation(spec, fmi_version))

@@ -79,14 +79,24 @@ VEHICLE_HEADERS: tuple[str, ...] = ("vehicle.h", "vehicle_eqs.h")
 
 
 def vehicle_generated(with_value_references: bool) -> dict[str, str]:
-    """vehicle_params.h for a model that uses the vehicle code (vehicle.c, vehicle_eqs.h), and the core's
-    start_format.h (every model's core reads an exported start-value file, fmu_start.c)."""
+    """vehicle_params.h for a model that uses the vehicle code (vehicle.c, vehicle_eqs.h)."""
     from tailsitter_fmu import variables as V
 
-    from .cheaders import start_format_header, vehicle_params_header
+    from .cheaders import vehicle_params_header
 
-    return {"vehicle_params.h": vehicle_params_header(V.VEHICLE_PARAMETERS, with_value_references),
-            "start_format.h": start_format_header()}
+    return {"vehicle_params.h": vehicle_params_header(V.VEHICLE_PARAMETERS, with_value_references)}
+
+
+def generated_headers(spec: "ModelSpec") -> dict[str, str]:
+    """Every generated header of a model's FMU besides variables.h and fmu_config.h: the core's
+    start_format.h (fmu_start.c reads an exported FMU's start values, docs/export.md) and the model's own."""
+    import sys
+
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from .cheaders import start_format_header
+
+    return {"start_format.h": start_format_header(), **spec.generated}
 
 
 def tailsitter() -> ModelSpec:
