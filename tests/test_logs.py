@@ -143,7 +143,7 @@ def test_bin_rates_accelerations_airspeed_match_the_truth(ardupilot) -> None:
         assert _rms((c[k] - tr[k])[air]) < 0.05, k
     for k, tol in (("accel_x", 0.1), ("accel_y", 0.01), ("accel_z", 0.3)):
         assert _rms((c[k] - tr[k])[air]) < tol, k
-    assert abs(np.median(c["accel_x"][c["phase"] == CODES["hover"]]) - 9.81) < 0.05  # hover: thrust = weight
+    assert abs(np.median(c["accel_x"][_as_vtol(c["phase"]) == CODES["hover"]]) - 9.81) < 0.05  # VTOL: thrust = weight
     cruise = c["phase"] == CODES["cruise"]
     assert _rms((c["airspeed"] - tr["airspeed"])[cruise]) < 1.0
 
@@ -156,18 +156,41 @@ def test_bin_actuators_through_the_mixer_are_the_bridge_inputs(ardupilot) -> Non
     assert np.all(c["omega1"] <= 0.0) and np.all(c["omega2"] >= 0.0)
 
 
+def _as_vtol(phase: np.ndarray) -> np.ndarray:
+    """Take-off and landing as hover (the VTOL flight they are)."""
+    return np.where(np.isin(phase, (CODES["takeoff"], CODES["landing"])), CODES["hover"], phase)
+
+
 def test_bin_phases_follow_the_flight(ardupilot) -> None:
-    """Flight modes and ArduPlane's state as phases agree with the bridge's (from MAVLink) 98 % of the
-    time; every phase of the circuit is there, in order; mode and armed are ArduPilot's."""
+    """Flight modes and ArduPlane's state as phases agree with the bridge's (read over MAVLink) 98 % of
+    the time, take-off and landing compared as the VTOL flight they are (the bridge's record of the
+    circuit marks neither); every phase of the circuit is there, in order; mode and armed are
+    ArduPilot's."""
     c, tr = ardupilot.log, ardupilot.truth
-    agree = np.mean(c["phase"] == tr["phase"])
+    agree = np.mean(_as_vtol(c["phase"]) == _as_vtol(tr["phase"]))
     assert agree > 0.98, agree
     seq = [int(p) for i, p in enumerate(c["phase"]) if i == 0 or p != c["phase"][i - 1]]
     circuit = iter(seq)   # the circuit's phases, in order (a phase may flicker at an edge in between)
-    assert all(CODES[n] in circuit for n in ("ground", "hover", "transition", "cruise", "back-transition", "hover",
-                                            "ground")), seq
+    assert all(CODES[n] in circuit for n in ("ground", "takeoff", "transition", "cruise", "back-transition",
+                                            "landing", "ground")), seq
     assert np.all(c["mode"] == 10)  # AUTO
     assert c["armed"][0] == 1 and c["armed"][-1] == 0
+
+
+def test_bin_take_off_and_landing_from_the_mission_items() -> None:
+    """The recorded SITL hover flight (VTOL take-off, hover, VTOL landing, in AUTO), whose bridge record
+    marks take-off and landing from the mission item: the phases agree 95 % of the time (the rest: the
+    edges, where ArduPilot's CMD and isFlying lead the bridge's MAVLink view by 0.5-0.7 s)."""
+    binf, csv = NOTES_LOGS / "sitl-hover.bin", NOTES_LOGS / "sitl-hover.csv"
+    if not (binf.is_file() and csv.is_file()):
+        pytest.fail(f"the recorded ArduPlane SITL hover flight is missing: {binf}, {csv}")
+    c, truth = read_log(binf), _csv(csv)
+    a, b, _ = _clock_map(binf, truth)
+    i = np.clip(np.searchsorted(truth["time"], a * c["time"] + b, side="right") - 1, 0, truth["time"].size - 1)
+    agree = np.mean(c["phase"] == truth["phase"][i])
+    assert agree > 0.95, agree
+    for name in ("takeoff", "hover", "landing", "ground"):
+        assert np.mean(c["phase"] == CODES[name]) > 0.02, name
 
 
 def _without(src: Path, dst: Path, name: str) -> Path:

@@ -12,7 +12,7 @@ Sources (ArduPlane 4.5 message names):
   (tailsitter_fmu/sitl/mixer.py) to ``omega1 omega2 delta1 delta2``;
 - ``MODE`` (the flight mode number, column ``mode``), ``STAT`` (``Armed``, ``isFlying``, ``Stage``)
   and, for a tail sitter (``Q_TAILSIT_ENABLE`` > 0), ``QTUN`` (``Trn``: the transition state,
-  ``Ast``: assisted flight) for the ``phase`` column (:func:`phases`).
+  ``Ast``: assisted flight) and ``CMD`` (the mission item flown) for the ``phase`` column (:func:`phases`).
 
 ``time`` is ArduPilot's ``TimeUS`` in seconds: the autopilot's clock since its boot.
 """
@@ -45,6 +45,10 @@ STAGE_PHASE = {1: _C["takeoff"], 2: _C["hover"], 3: _C["cruise"], 4: _C["landing
 # Tailsitter_Transition states (QTUN.Trn): ANGLE_WAIT_FW (VTOL flight; with Ast the forward transition),
 # ANGLE_WAIT_VTOL (the back-transition), DONE (fixed-wing flight)
 TRN_VTOL, TRN_BACK, TRN_FW = 0, 1, 2
+# MAV_CMD of the mission item being flown (CMD.CId): a take-off or a landing in VTOL flight
+ITEM_TAKEOFF = (22, 84)   # NAV_TAKEOFF, NAV_VTOL_TAKEOFF
+ITEM_LAND = (21, 85)      # NAV_LAND, NAV_VTOL_LAND
+AUTO = 10
 IMU_INSTANCE = 0
 ARSP_INSTANCE = 0
 MAX_SERVOS = 14
@@ -119,8 +123,26 @@ def _lane_series(log: DataFlash, table: dict[str, np.ndarray], name: str, cols: 
     return Series(f"{name} (EKF3 primary core)", t_all, vals)
 
 
+def _mission_item(log: DataFlash) -> Series | None:
+    """The MAV_CMD of the mission item being flown, from CMD: ArduPilot writes the whole mission when the
+    log starts (CNum 0 .. CTot-1 at one time stamp) and then each item as it starts.  Before the first
+    started item the current one is the item before it (AUTO flies a mission in order); 0: none."""
+    cmd = log.table("CMD")
+    if cmd is None or cmd["TimeUS"].size == 0:
+        return None
+    t, num, cid = _seconds(cmd["TimeUS"]), cmd["CNum"].astype(int), cmd["CId"].astype(int)
+    n = int(cmd["CTot"][0])
+    dump = n if (num.size >= n and np.array_equal(num[:n], np.arange(n)) and np.all(t[:n] == t[0])) else 0
+    ts, items = list(t[dump:]), list(cid[dump:])
+    if dump:
+        first = int(num[dump]) - 1 if num.size > dump else 1
+        ts.insert(0, float(t[0]))
+        items.insert(0, int(cid[first]) if 1 <= first < n else 0)
+    return Series("CMD", np.asarray(ts), {"_item": np.asarray(items, dtype=float)})
+
+
 def phases(mode: np.ndarray, armed: np.ndarray, flying: np.ndarray, stage: np.ndarray, trn: np.ndarray | None,
-           ast: np.ndarray | None, path: str = "") -> np.ndarray:
+           ast: np.ndarray | None, path: str = "", item: np.ndarray | None = None) -> np.ndarray:
     """The phase code (flight/phases.py) per sample of ArduPlane's state (docs/logs.md):
 
     1. ground while disarmed or not flying (STAT.Armed, STAT.isFlying);
@@ -128,7 +150,8 @@ def phases(mode: np.ndarray, armed: np.ndarray, flying: np.ndarray, stage: np.nd
        stage (STAGE_PHASE: takeoff, VTOL -> hover, normal -> cruise, land -> landing, abort -> climb);
     3. a tail sitter's transition state (QTUN.Trn, held between samples) refines hover, cruise and turn:
        ANGLE_WAIT_VTOL -> back-transition, ANGLE_WAIT_FW with assisted flight -> transition,
-       ANGLE_WAIT_FW alone -> hover, DONE -> cruise (turn stays turn).
+       ANGLE_WAIT_FW alone -> hover, DONE -> cruise (turn stays turn);
+    4. hover in AUTO while the mission item (CMD) is a (VTOL) take-off -> takeoff, a (VTOL) landing -> landing.
     """
     n = mode.size
     out = np.empty(n, dtype=int)
@@ -152,6 +175,10 @@ def phases(mode: np.ndarray, armed: np.ndarray, flying: np.ndarray, stage: np.nd
         out[refine & (t == TRN_VTOL) & a] = _C["transition"]
         out[refine & (t == TRN_VTOL) & ~a] = _C["hover"]
         out[refine & (t == TRN_FW) & (out != _C["turn"])] = _C["cruise"]
+    if item is not None:
+        vtol_auto = (out == _C["hover"]) & (mode == AUTO)
+        out[vtol_auto & np.isin(item, ITEM_TAKEOFF)] = _C["takeoff"]
+        out[vtol_auto & np.isin(item, ITEM_LAND)] = _C["landing"]
     out[(armed == 0) | (flying == 0)] = _C["ground"]
     return out
 
@@ -203,9 +230,12 @@ def read_bin(path: str | Path, mixer) -> dict[str, FloatArray]:  # mixer: tailsi
         tailsitter = _params(log).get("Q_TAILSIT_ENABLE", 0.0) > 0.0
         if tailsitter and qtun is not None and "Trn" in qtun and "Ast" in qtun:
             discrete["qtun"] = Series("QTUN", _seconds(qtun["TimeUS"]), {"_trn": qtun["Trn"], "_ast": qtun["Ast"]})
+        item = _mission_item(log)
+        if item is not None:
+            discrete["item"] = item
         cols = assemble(p, t_imu, att, continuous, discrete)
         cols["phase"] = phases(cols["mode"], cols["armed"], cols.pop("_flying"), cols.pop("_stage"),
-                               cols.pop("_trn", None), cols.pop("_ast", None), p).astype(float)
+                               cols.pop("_trn", None), cols.pop("_ast", None), p, cols.pop("_item", None)).astype(float)
         return cols
 
 
