@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / "fmu_src"
 
 # The model-independent C files every FMU carries, and the FMI layer of each version.
-CORE_SOURCES: tuple[str, ...] = ("fmu_core.c",)
+CORE_SOURCES: tuple[str, ...] = ("fmu_core.c", "fmu_start.c")
 CORE_HEADERS: tuple[str, ...] = ("fmu_core.h", "fmu_model.h")
 LAYER_SOURCE: dict[int, str] = {2: "fmi2.c", 3: "fmi3.c"}
 
@@ -85,6 +85,18 @@ def vehicle_generated(with_value_references: bool) -> dict[str, str]:
     from .cheaders import vehicle_params_header
 
     return {"vehicle_params.h": vehicle_params_header(V.VEHICLE_PARAMETERS, with_value_references)}
+
+
+def generated_headers(spec: "ModelSpec") -> dict[str, str]:
+    """Every generated header of a model's FMU besides variables.h and fmu_config.h: the core's
+    start_format.h (fmu_start.c reads an exported FMU's start values, docs/export.md) and the model's own."""
+    import sys
+
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from .cheaders import start_format_header
+
+    return {"start_format.h": start_format_header(), **spec.generated}
 
 
 def tailsitter() -> ModelSpec:

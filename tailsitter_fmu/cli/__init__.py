@@ -12,7 +12,7 @@ import importlib
 import sys
 from pathlib import Path
 
-COMMANDS = ("trim", "simulate", "sweep", "controller", "sitl")
+COMMANDS = ("trim", "simulate", "sweep", "controller", "sitl", "export")
 
 
 class UserError(Exception):
