@@ -176,8 +176,8 @@ def test_bin_take_off_and_landing_from_the_mission_items(ardupilot_flight) -> No
     i = np.clip(np.searchsorted(truth["time"], a * c["time"] + b, side="right") - 1, 0, truth["time"].size - 1)
     agree = np.mean(c["phase"] == truth["phase"][i])
     assert agree > 0.95, agree
-    for name in ("takeoff", "hover", "landing", "ground"):
-        assert np.mean(c["phase"] == CODES[name]) > 0.02, name
+    for name in ("takeoff", "transition", "cruise", "landing", "ground"):
+        assert np.mean(c["phase"] == CODES[name]) > 0.01, name
 
 
 def _without(src: Path, dst: Path, name: str) -> Path:

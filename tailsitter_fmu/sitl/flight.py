@@ -143,6 +143,16 @@ def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
     return binary, items, mixer, start
 
 
+LOG_FLUSH = 3.0   # s (simulated) served after the disarm: ArduPilot writes the rest of its log
+
+
+def _settle(session: Session, seconds: float) -> None:
+    """Keep serving ``seconds`` of simulated time (at most 4 x that in wall time)."""
+    t_end, wall_end = session.t + seconds, time.monotonic() + 4 * seconds
+    while session.t < t_end and time.monotonic() < wall_end and session.running:
+        time.sleep(0.01)
+
+
 def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None:
     say = cfg.say
     link.wait(lambda s: s.heartbeats > 0, "ArduPilot's first heartbeat", 30.0)
@@ -164,6 +174,7 @@ def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None
         if st.mode != last_mode:
             last_mode = st.mode
         if not st.armed:
+            _settle(session, LOG_FLUSH)
             break
         if session.t > t_end:
             raise SitlError(f"the mission did not end within {cfg.time_limit:g} s (simulated): still armed in "
