@@ -1,0 +1,286 @@
+"""Weighted least squares on the model's own outputs, with per-component variances, the physical
+constraints, standard errors and correlations.
+
+The fitted values ``g(theta)`` (N samples x C components) are compared with the measurements ``y``.
+Components have their own units and noise (N, N.m, m/s2, rad/s2), so each is weighted by the inverse
+of its residual variance, estimated from the fit itself and iterated to a fixed point (feasible
+generalised least squares).  Each pass is a Levenberg-Marquardt (Gauss-Newton with a step control)
+on the weighted residuals; the Jacobian comes from complex-step derivatives of ``g`` (exact to
+round-off: the regressors are written for complex parameters), so an affine dependence, which is
+every parameter's but phi's (regressors.py), converges in one Gauss-Newton step from any start.
+
+If the unconstrained estimate violates a constraint (Phi not positive definite, ...), the cost is
+minimised again under all the constraints (SLSQP) and the covariance is that of the estimate
+restricted to the active constraints' tangent space: ``C - C A^T (A C A^T)^-1 A C``.
+
+Standard errors: ``(J^T W J)^-1`` for independent residuals; with ``hac_lag = L > 0`` (filtered
+flight data, whose residuals are correlated over the filter's window and beyond), the Newey-West
+sandwich with Bartlett weights over L samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .catalog import IdentificationError, scale_of
+from .constraints import Constraint
+from .rank import check as rank_check
+
+Model = Callable[[Mapping[str, complex]], np.ndarray]
+CS_STEP = 1e-20      # complex step, relative to each parameter's scale
+SIGMA_FLOOR = 1e-13  # a component's residual rms is floored at this fraction of its measurements' rms
+CONFIDENCE = 0.95
+
+
+@dataclass
+class Problem:
+    names: tuple[str, ...]              # the parameters to estimate
+    params: Mapping[str, float]         # every parameter: the given values (start and kept values)
+    model: Model                        # full parameter mapping (free ones maybe complex) -> (N, C)
+    y: np.ndarray                       # (N, C) measurements
+    components: tuple[str, ...]         # C names
+    constraints: list[Constraint] = field(default_factory=list)
+    hac_lag: int = 0
+    what: str = "the data"
+    groups: tuple[int, ...] = ()        # components of one unit (forces, moments): one scale for the start
+                                        # weights and the floor (a component that is all zeros, as the
+                                        # lateral ones of a longitudinal flight, is not blown up)
+
+    def group_rms(self) -> np.ndarray:
+        """(C,) rms of the measurements over each component's group."""
+        groups = np.array(self.groups or range(self.y.shape[1]))
+        ms = np.mean(self.y * self.y, axis=0)
+        return np.sqrt(np.array([ms[groups == g].mean() for g in groups]))
+
+
+@dataclass
+class Fit:
+    names: tuple[str, ...]
+    given: np.ndarray
+    estimate: np.ndarray
+    se: np.ndarray
+    cov: np.ndarray
+    ci: np.ndarray                      # (p, 2): the CONFIDENCE interval
+    components: tuple[str, ...]
+    fitted: np.ndarray                  # (N, C)
+    residuals: np.ndarray               # (N, C)
+    sigma: np.ndarray                   # (C,) residual rms used in the weights
+    dof: int
+    cond: float
+    t_quantile: float
+    unconstrained: np.ndarray           # the estimate before the constraints (equal when none was active)
+    violated: list[str]                 # constraints the unconstrained estimate broke
+    active: list[str]                   # constraints active at the estimate
+    passes: int
+    params: dict[str, float]            # every parameter, estimated ones replaced
+
+    @property
+    def corr(self) -> np.ndarray:
+        d = np.sqrt(np.diag(self.cov))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c = self.cov / np.outer(d, d)
+        return np.where(np.isfinite(c), c, 0.0)
+
+    def value(self, name: str) -> float:
+        return float(self.estimate[self.names.index(name)])
+
+
+def _full(pr: Problem, theta: np.ndarray) -> dict[str, complex]:
+    out: dict[str, complex] = dict(pr.params)
+    out.update(zip(pr.names, theta))
+    return out
+
+
+def _eval(pr: Problem, theta: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore"):      # a trial step beyond phi > 0 gives NaN, which is refused
+        g = np.asarray(pr.model(_full(pr, theta)))
+    return g.real if np.iscomplexobj(g) else g
+
+
+def jacobian(pr: Problem, theta: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """(N, C, p): d g / d theta by complex steps (exact to round-off for analytic models)."""
+    cols = []
+    for k in range(len(pr.names)):
+        h = CS_STEP * scales[k]
+        th = theta.astype(complex)
+        th[k] += 1j * h
+        cols.append(np.imag(np.asarray(pr.model(_full(pr, th)))) / h)
+    return np.stack(cols, axis=-1)
+
+
+def _lstsq(A: np.ndarray, b: np.ndarray, lam: float = 0.0) -> np.ndarray:
+    """argmin |A x - b|^2 + lam |D x|^2 (D = A's column norms) by the normal equations of the unit-column
+    A, with one step of iterative refinement (the corrected semi-normal equations: accurate to about
+    cond(A) eps).  A LAPACK least-squares solve is ten times slower here where BLAS threads compete."""
+    d = np.sqrt(np.einsum("ij,ij->j", A, A))
+    d = np.where(d > 0.0, d, 1.0)
+    U = A / d
+    N = U.T @ U + lam * np.eye(A.shape[1])
+    x = np.linalg.solve(N, U.T @ b)
+    x += np.linalg.solve(N, U.T @ (b - U @ x) - lam * x)
+    return x / d
+
+
+def _lm(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, maxit: int = 60) -> np.ndarray:
+    """Levenberg-Marquardt on the residuals weighted by ``w`` (C,), in parameters scaled by ``scales``;
+    stops when the step is below 1e-12 of the scales or the cost no longer decreases beyond round-off."""
+    r = (pr.y - _eval(pr, theta)) * w
+    cost = float(np.sum(r * r))
+    lam = 0.0
+    for _ in range(maxit):
+        A = (jacobian(pr, theta, scales) * w[None, :, None] * scales).reshape(-1, len(theta))
+        b = r.ravel()
+        while True:
+            step = _lstsq(A, b, lam)
+            if np.max(np.abs(step)) < 1e-12:
+                return theta
+            trial = theta + step * scales
+            rt = (pr.y - _eval(pr, trial)) * w
+            ct = float(np.sum(rt * rt))
+            if np.isfinite(ct) and ct <= cost:
+                break
+            if lam > 1e10 or (np.isfinite(ct) and ct - cost <= 1e-12 * cost):
+                return theta           # no descent left beyond round-off
+            lam = max(4.0 * lam, 1e-6)
+        small = cost - ct <= 1e-14 * cost
+        theta, r, cost = trial, rt, ct
+        lam = lam / 3.0 if lam > 1e-9 else 0.0
+        if small:
+            break
+    return theta
+
+
+def _sigma(pr: Problem, res: np.ndarray, dof: int) -> np.ndarray:
+    n, c = res.shape
+    ms = np.sum(res * res, axis=0) / n * (n * c / dof)
+    floor = SIGMA_FLOOR * pr.group_rms() + 1e-300
+    return np.maximum(np.sqrt(ms), floor)
+
+
+def _eq_gn(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, active: list[Constraint],
+           maxit: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton on the weighted residuals with the ``active`` constraints held as equalities
+    (h = margin), by the linearised KKT system; returns (theta, the KKT multipliers mu, <= 0 where the
+    constraint holds the estimate back)."""
+    p, m = len(theta), len(active)
+    mu = np.zeros(m)
+    for _ in range(maxit):
+        r = ((pr.y - _eval(pr, theta)) * w).ravel()
+        J = (jacobian(pr, theta, scales) * w[None, :, None] * scales).reshape(-1, p)
+        A = np.array([_cgrad(pr, c, theta, scales) * scales for c in active]).reshape(m, p)
+        h = np.array([float(np.real(c.fun(_full(pr, theta)))) - c.margin for c in active])
+        d = np.sqrt(np.einsum("ij,ij->j", J, J))
+        d = np.where(d > 0.0, d, 1.0)
+        K = np.block([[(J / d).T @ (J / d), (A / d).T], [A / d, np.zeros((m, m))]])
+        sol = np.linalg.solve(K, np.concatenate([(J / d).T @ r, -h]))
+        step, mu = sol[:p] / d, sol[p:]
+        theta = theta + step * scales
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    return theta, mu
+
+
+def _constrained(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """min |W (y - g)|^2 subject to every constraint >= its margin: an active-set method whose
+    subproblems are equality-constrained Gauss-Newton (``_eq_gn``), from the unconstrained estimate."""
+    def value(c: Constraint, th: np.ndarray) -> float:
+        return float(np.real(c.fun(_full(pr, th)))) - c.margin
+
+    start = theta.copy()
+    active = [c for c in pr.constraints if value(c, theta) < 0.0]
+    for _ in range(4 * len(pr.constraints) + 4):
+        theta, mu = _eq_gn(pr, start, w, scales, active)
+        released = [c for c, m in zip(active, mu) if m > 1e-12 * max(1.0, np.max(np.abs(mu)))]
+        broken = [c for c in pr.constraints if c not in active and value(c, theta) < -1e-12 * max(1.0, abs(c.margin))]
+        if not released and not broken:
+            return theta
+        if broken:
+            active = active + [min(broken, key=lambda c: value(c, theta))]
+        else:
+            active = [c for c in active if c is not released[0]]
+    raise IdentificationError("the fit under the positive-definiteness and bound constraints did not settle on a set "
+                              "of active constraints; check the given values (the damping phi_mw_* above all)")
+
+
+def _cgrad(pr: Problem, c: Constraint, theta: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    g = np.zeros(len(theta))
+    for k in range(len(theta)):
+        h = CS_STEP * scales[k]
+        th = theta.astype(complex)
+        th[k] += 1j * h
+        g[k] = np.imag(c.fun(_full(pr, th))) / h
+    return g
+
+
+def _covariance(pr: Problem, J: np.ndarray, res_w: np.ndarray) -> np.ndarray:
+    """J: (N, C, p) weighted Jacobian; res_w: (N, C) weighted residuals.  Computed with unit columns
+    (the parameters' units and the components' weights differ by many orders of magnitude)."""
+    A = J.reshape(-1, J.shape[-1])
+    d = np.sqrt(np.einsum("ij,ij->j", A, A))
+    d = np.where(d > 0.0, d, 1.0)
+    An = A / d
+    Hi = np.linalg.inv(An.T @ An)
+    if pr.hac_lag > 0:
+        g = np.einsum("ncp,nc->np", J / d, res_w)       # score per sample
+        S = g.T @ g
+        for lag in range(1, pr.hac_lag + 1):
+            wl = 1.0 - lag / (pr.hac_lag + 1.0)
+            G = g[lag:].T @ g[:-lag]
+            S += wl * (G + G.T)
+        Hi = Hi @ S @ Hi
+    return Hi / np.outer(d, d)
+
+
+def fit(pr: Problem, max_passes: int = 12) -> Fit:
+    """Estimate ``pr.names`` (see the module doc); raises IdentificationError for a design that cannot
+    determine them."""
+    names = pr.names
+    theta0 = np.array([float(pr.params[n]) for n in names])
+    scales = np.array([scale_of(n, v) for n, v in zip(names, theta0)])
+    n, c = pr.y.shape
+    dof = n * c - len(names)
+    if dof <= 0:
+        raise IdentificationError(f"{pr.what}: {n * c} measured values cannot determine {len(names)} parameters")
+    w = w0 = 1.0 / np.maximum(pr.group_rms(), 1e-300)     # the rank checks use these (structural) weights
+    rank_check(jacobian(pr, theta0, scales) * w0[None, :, None] * scales, names, pr.what)
+    theta = theta0.copy()
+    passes = 0
+    for passes in range(1, max_passes + 1):
+        theta = _lm(pr, theta, w, scales)
+        sigma = _sigma(pr, pr.y - _eval(pr, theta), dof)
+        w_new = 1.0 / sigma
+        done = np.max(np.abs(w_new / w - 1.0)) < 1e-4
+        w = w_new
+        if done:
+            break
+    unconstrained = theta.copy()
+    violated = [k.name for k in pr.constraints if float(np.real(k.fun(_full(pr, theta)))) < k.margin]
+    if violated:
+        theta = _constrained(pr, theta, w, scales)
+        w = 1.0 / _sigma(pr, pr.y - _eval(pr, theta), dof)
+    fitted = _eval(pr, theta)
+    res = pr.y - fitted
+    sigma = 1.0 / w
+    J0 = jacobian(pr, theta, scales)
+    cond = rank_check(J0 * w0[None, :, None] * scales, names, pr.what)
+    J = J0 * w[None, :, None]
+    cov = _covariance(pr, J, res * w)
+    active = [k for k in pr.constraints if float(np.real(k.fun(_full(pr, theta)))) - k.margin
+              <= 1e-7 * max(abs(k.margin), 1e-12)] if violated else []
+    if active:
+        A = np.array([_cgrad(pr, k, theta, scales) for k in active])
+        M = A @ cov @ A.T
+        cov = cov - cov @ A.T @ np.linalg.pinv(M) @ A @ cov
+    cov = 0.5 * (cov + cov.T)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    from scipy.special import stdtrit   # Student's t quantile (scipy.stats takes seconds to import)
+
+    tq = float(stdtrit(dof, 0.5 + CONFIDENCE / 2.0))
+    ci = np.stack([theta - tq * se, theta + tq * se], axis=1)
+    full = {k: float(v) for k, v in pr.params.items()}
+    full.update({k: float(v) for k, v in zip(names, theta)})
+    return Fit(names, theta0, theta, se, cov, ci, pr.components, fitted, res, sigma, dof, cond, tq, unconstrained,
+               violated, [k.name for k in active], passes, full)
