@@ -1,0 +1,133 @@
+"""A static wind-tunnel campaign: the CSV format of docs/identification.md, read and checked.
+
+One row per measurement, SI units, body axes as the FMU's: ``airspeed`` (m/s), ``alpha_deg``,
+``beta_deg`` (the air velocity in body axes is ``u = V cos(alpha) cos(beta), v = V sin(beta),
+w = V sin(alpha) cos(beta)``, the FMU's own ``alpha``, ``beta``), ``omega1``, ``omega2`` (rad/s),
+``delta1``, ``delta2`` (rad), and the measured ``F_x, F_y, F_z`` (N, aerodynamic + propulsive, no
+gravity) and ``M_x, M_y, M_z`` (N.m about the centre of mass).  Lines starting with ``#`` are
+comments; other columns are ignored.  Zero airspeed (static thrust) is allowed.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .catalog import IdentificationError
+from .regressors import Flow
+
+CONDITIONS: tuple[str, ...] = ("airspeed", "alpha_deg", "beta_deg", "omega1", "omega2", "delta1", "delta2")
+WRENCH: tuple[str, ...] = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
+COLUMNS: tuple[str, ...] = CONDITIONS + WRENCH
+MAX_AIRSPEED = 1000.0   # m/s: the FMU's wind limit; far beyond it the incompressible model means nothing
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """The rows of a campaign: conditions (N, 7) and the measured wrench (N, 6)."""
+
+    source: str
+    conditions: np.ndarray
+    wrench: np.ndarray
+    lines: np.ndarray       # the file's line number of each row (for messages)
+
+    @property
+    def n(self) -> int:
+        return int(self.wrench.shape[0])
+
+    def column(self, name: str) -> np.ndarray:
+        return self.conditions[:, CONDITIONS.index(name)]
+
+    def air_velocity(self) -> np.ndarray:
+        """(N, 3) body-axis air velocity from airspeed, alpha, beta."""
+        V = self.column("airspeed")
+        a, b = np.radians(self.column("alpha_deg")), np.radians(self.column("beta_deg"))
+        return np.stack([V * np.cos(a) * np.cos(b), V * np.sin(b), V * np.sin(a) * np.cos(b)], axis=1)
+
+    def flow(self) -> Flow:
+        c = self.conditions
+        return Flow(self.air_velocity(), np.zeros((self.n, 3)), c[:, 3:5].copy(), c[:, 5:7].copy())
+
+
+def from_arrays(conditions: np.ndarray, wrench: np.ndarray, source: str = "<arrays>") -> Campaign:
+    conditions = np.asarray(conditions, dtype=float)
+    wrench = np.asarray(wrench, dtype=float)
+    n = conditions.shape[0]
+    if conditions.shape != (n, len(CONDITIONS)) or wrench.shape != (n, len(WRENCH)):
+        raise IdentificationError(f"{source}: conditions must be (N, {len(CONDITIONS)}) and the wrench (N, 6), got "
+                                  f"{conditions.shape} and {wrench.shape}")
+    camp = Campaign(source, conditions, wrench, np.arange(2, n + 2))
+    _check(camp)
+    return camp
+
+
+def _check(camp: Campaign) -> None:
+    if camp.n == 0:
+        raise IdentificationError(f"{camp.source}: no measurement rows")
+    V = camp.column("airspeed")
+    for k in np.nonzero(~(V >= 0.0) | (V > MAX_AIRSPEED))[0][:1]:
+        raise IdentificationError(f"{camp.source}: line {camp.lines[k]}: airspeed = {V[k]:g} m/s must be in "
+                                  f"[0, {MAX_AIRSPEED:g}]")
+
+
+def write_csv(camp_conditions: np.ndarray, wrench: np.ndarray, header: str = "") -> str:
+    """The CSV text of a campaign (shortest round-trip numbers), with ``header`` as # comment lines."""
+    buf = io.StringIO()
+    for line in header.splitlines():
+        buf.write(f"# {line}\n" if line else "#\n")
+    buf.write(",".join(COLUMNS) + "\n")
+    for row in np.hstack([camp_conditions, wrench]):
+        buf.write(",".join(repr(float(x)) for x in row) + "\n")
+    return buf.getvalue()
+
+
+def read(path: str | Path) -> Campaign:
+    """Read and check a campaign CSV; IdentificationError names the file, line and column of a problem."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as e:
+        raise IdentificationError(f"cannot read {str(p)!r}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise IdentificationError(f"{str(p)!r} is not a text (UTF-8) CSV file") from None
+    src = str(p)
+    numbered = [(i + 1, line) for i, line in enumerate(text.splitlines())
+                if line.strip() and not line.lstrip().startswith("#")]
+    if not numbered:
+        raise IdentificationError(f"{src}: empty: no header and no rows")
+    reader = csv.reader([line for _, line in numbered])
+    header = [h.strip() for h in next(reader)]
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise IdentificationError(f"{src}: line {numbered[0][0]}: missing column(s) {', '.join(missing)} (a campaign "
+                                  f"needs {', '.join(COLUMNS)}; docs/identification.md)")
+    dup = sorted({h for h in header if header.count(h) > 1 and h in COLUMNS})
+    if dup:
+        raise IdentificationError(f"{src}: line {numbered[0][0]}: column(s) {', '.join(dup)} appear more than once")
+    idx = [header.index(c) for c in COLUMNS]
+    rows, lines = [], []
+    for (lineno, _), rec in zip(numbered[1:], reader):
+        if len(rec) != len(header):
+            raise IdentificationError(f"{src}: line {lineno}: {len(rec)} fields, the header has {len(header)}")
+        vals = []
+        for c, k in zip(COLUMNS, idx):
+            try:
+                x = float(rec[k])
+            except ValueError:
+                raise IdentificationError(f"{src}: line {lineno}: {c} = {rec[k].strip()!r} is not a number") from None
+            if not math.isfinite(x):
+                raise IdentificationError(f"{src}: line {lineno}: {c} = {x!r} is not finite")
+            vals.append(x)
+        rows.append(vals)
+        lines.append(lineno)
+    if not rows:
+        raise IdentificationError(f"{src}: no measurement rows after the header")
+    a = np.array(rows)
+    camp = Campaign(src, a[:, :len(CONDITIONS)], a[:, len(CONDITIONS):], np.array(lines))
+    _check(camp)
+    return camp
