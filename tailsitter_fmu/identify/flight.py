@@ -1,0 +1,173 @@
+"""The flight fit: an equation-error fit of the measured specific force and angular acceleration to
+the model, given the logged attitude, velocity, rates and actuators (flight_data.py).
+
+    specific force:        S[a]    =  S[F(theta) / m]                         (Eq. 99, first row)
+    angular acceleration:  D[w]    =  K[J^-1 (M(theta) - w x J w)]            (Eq. 99, second row)
+
+``F, M`` are the model's wrench (regressors.py), ``S`` the smoother, ``D`` the differentiator and
+``K`` its interval weights (the same filter on both sides, flight_data.py).  It estimates the
+wind-tunnel parameters, the damping phi_mw_* and the inertias Jxx, Jyy, Jzz (Jxz and phi on
+request).  The mass is taken as given (it is weighed): the specific force fixes the force-side
+parameters relative to it.  The inertias' scale: the moment equation ``J dw/dt + w x J w = M`` is
+unchanged when J and every moment-only parameter (ac_offset's moments, phi_mw_*, km) are multiplied
+by the same factor, except for the moments whose scale is set elsewhere: the half-wing forces'
+lever arms ``[a_i x] A_i`` and the thrust's ``[p_i x] T_i`` (set by the force-side parameters and
+the geometry), the gyroscopic and spin-up torques (Jpx, Jpn).  Those fix J's scale; without them
+(differential lift or thrust) only its ratios and the moment parameters over J are determined,
+which the rank check then says.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import catalog
+from .constraints import DEFAULT_MARGIN, bound_constraints, phi_constraints, relevant
+from .flight_data import DEFAULT_WINDOW, FlightSamples, apply, apply_intervals, samples
+from .lsq import Fit, Problem, fit
+from .regressors import coefficients, regressors
+
+COMPONENTS = ("accel_x", "accel_y", "accel_z", "angacc_x", "angacc_y", "angacc_z")
+HAC_SECONDS = 0.5   # the residual correlation the flight's standard errors allow for
+
+
+@dataclass
+class FlightResult:
+    samples: list[FlightSamples]
+    fit: Fit
+    params: dict[str, float]
+    fixed: tuple[str, ...]
+    times: np.ndarray            # (N,) time of each fitted sample
+    segment: np.ndarray          # (N,) which flight each sample comes from
+    notes: list[str]
+    margin: float
+
+
+J_ENTRIES = ("Jxx", "Jyy", "Jzz", "Jxy", "Jxz", "Jyz")
+_E = np.zeros((6, 3, 3))
+for _k, (_i, _j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+    _E[_k, _i, _j] = _E[_k, _j, _i] = 1.0
+
+
+def _inertia(p: Mapping[str, complex]) -> np.ndarray:
+    return np.array([[p["Jxx"], p["Jxy"], p["Jxz"]], [p["Jxy"], p["Jyy"], p["Jyz"]], [p["Jxz"], p["Jyz"], p["Jzz"]]])
+
+
+class _Segment:
+    """One flight's filtered regressors: the fitted values are linear in the lifted coefficients and
+    in the inertia's entries once the flow is filtered (the filters are linear), so the filtering is
+    done once per value of phi (the only parameter inside eta)."""
+
+    def __init__(self, s: FlightSamples, params: Mapping[str, float]) -> None:
+        self.s = s
+        self.m = params["mass"]
+        self.reg_out = regressors(s.flow_out, params)
+        self.reg_m = regressors(s.flow_minus, params)
+        self.reg_p = self.reg_m if s.flow_minus is s.flow_plus else regressors(s.flow_plus, params)
+        v = s.valid
+        om = s.omega
+        self.measured = np.hstack([apply(s.S, s.accel)[v], apply(s.D, om)[v]])
+        gyro = np.cross(om[:, None, :], np.einsum("eij,nj->nei", _E, om))      # (N, 6, 3): w x (E_e w)
+        self.gyro = self._moment_filter(gyro, gyro)[v]                          # (Nv, 6, 3)
+        self._cache: tuple[float, tuple] | None = None
+
+    def _moment_filter(self, at_minus: np.ndarray, at_plus: np.ndarray) -> np.ndarray:
+        intervals = 0.5 * (at_plus[:-1] + at_minus[1:])     # trapezoid of each step with its own input
+        return apply_intervals(self.s.K, intervals, self.s.n)
+
+    def filtered(self, phi: complex) -> tuple:
+        if self._cache is not None and not isinstance(phi, complex) and self._cache[0] == phi:
+            return self._cache[1]
+        v = self.s.valid
+        Xo = self.reg_out.eta(phi)[:, None, None] * self.reg_out.Xq[:, :3] + self.reg_out.Xp[:, :3]
+        F = apply(self.s.S, Xo)[v] / self.m
+        F0 = apply(self.s.S, self.reg_out.g0[:, :3])[v] / self.m
+        Xm = self.reg_m.eta(phi)[:, None, None] * self.reg_m.Xq[:, 3:] + self.reg_m.Xp[:, 3:]
+        Xp = Xm if self.reg_p is self.reg_m else (
+            self.reg_p.eta(phi)[:, None, None] * self.reg_p.Xq[:, 3:] + self.reg_p.Xp[:, 3:])
+        M = self._moment_filter(Xm, Xp)[v]
+        M0 = self._moment_filter(self.reg_m.g0[:, 3:], self.reg_p.g0[:, 3:])[v]
+        out = (F, F0, M, M0)
+        if not isinstance(phi, complex):
+            self._cache = (phi, out)
+        return out
+
+    def model(self, p: Mapping[str, complex]) -> np.ndarray:
+        F, F0, M, M0 = self.filtered(p["phi"])
+        beta = coefficients(p)
+        Jm = _inertia(p)
+        jv = np.array([p[n] for n in J_ENTRIES])
+        torque = M @ beta + M0 - np.einsum("nei,e->ni", self.gyro, jv)
+        return np.hstack([F @ beta + F0, torque @ np.linalg.inv(Jm).T])
+
+
+def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray], params: Mapping[str, float],
+             fix: list[str] | None = None, free: list[str] | None = None, window: float = DEFAULT_WINDOW,
+             t0: float | None = None, t1: float | None = None, margin: float = DEFAULT_MARGIN,
+             sources: list[str] | None = None) -> FlightResult:
+    """Fit one or more flights (column dicts, flight_data.py); ``params`` are the given values."""
+    if isinstance(flights, Mapping):
+        flights = [flights]
+    if not flights:
+        raise catalog.IdentificationError("no flight to fit")
+    sources = sources or [f"flight {k + 1}" for k in range(len(flights))]
+    fix, free = list(fix or []), list(free or [])
+    names = catalog.free_set(catalog.FLIGHT, catalog.FLIGHT_OPTIONAL, fix, free)
+    segs = [samples(c, params, window, t0, t1, src) for c, src in zip(flights, sources)]
+    parts = [_Segment(s, params) for s in segs]
+    y = np.vstack([g.measured for g in parts])
+
+    def model(p):
+        return np.vstack([g.model(p) for g in parts])
+
+    cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
+    lag = max(int(round(HAC_SECONDS / min(s.h for s in segs))), max(s.window for s in segs))
+    what = "the flight" if len(segs) == 1 else f"the {len(segs)} flights"
+    f = fit(Problem(names, dict(params), model, y, COMPONENTS, cons, lag, what, (0, 0, 0, 1, 1, 1)))
+    times = np.concatenate([s.time[s.valid] for s in segs])
+    seg = np.concatenate([np.full(int(np.count_nonzero(s.valid)), k) for k, s in enumerate(segs)])
+    notes = sorted({n for s in segs for n in s.notes})
+    notes.append(f"standard errors: Newey-West over {lag} samples (residuals correlated over {HAC_SECONDS:g} s)")
+    return FlightResult(segs, f, f.params, tuple(fix), times, seg, notes, margin)
+
+
+KEPT = {"mass": "weighed: the specific force fixes the force-side parameters relative to it",
+        "Jpx": "the propellers' inertia (gyroscopic and spin-up torques): given",
+        "Jpn": "the propellers' inertia: given"}
+GEOMETRY = ("rho", "chord", "span", "wing_area", "dry_area", "prop_radius", "p1_x", "p1_y", "p1_z", "p2_x", "p2_y",
+            "p2_z", "a1_x", "a1_y", "a1_z", "a2_x", "a2_y", "a2_z")
+
+
+def report(res: FlightResult, given: str) -> str:
+    from . import report as rp
+
+    lines = ["tailsitter-fmu identify flight: the phi parameters, the damping and the inertias from flight data",
+             "flights: " + "; ".join(f"{s.source}: {int(np.count_nonzero(s.valid))} of {s.n} samples at "
+                                     f"{1.0 / s.h:.4g} Hz, t = {s.time[s.valid][0]:g} to {s.time[s.valid][-1]:g} s"
+                                     for s in res.samples),
+             f"given values (start of the estimated parameters, value of the others): {given}",
+             "method: equation error on the specific force and the angular acceleration (Eq. 99) with the model's "
+             "wrench (docs/identification.md), the same filter on both sides, per-component weights from the "
+             "residuals, Phi and J kept positive definite",
+             ""]
+    lines += rp.common(res.fit, res.params, res.margin) + [""]
+    lines += rp.ratios(res.fit) + [""]
+    lines += rp.kept(res.fit, res.params, {k: v for k, v in KEPT.items()}, res.fixed, GEOMETRY)
+    lines += ["", "Notes:"] + [f"  {n}" for n in res.notes]
+    return "\n".join(lines) + "\n"
+
+
+def figure(res: FlightResult, path) -> dict:
+    """Measured against fitted specific force and angular acceleration over time, with the residuals."""
+    from .plots import write_fit_png
+
+    t = res.times.copy()
+    for k in range(1, len(res.samples)):        # flights one after the other on the time axis
+        t[res.segment == k] += t[res.segment == k - 1].max() - t[res.segment == k].min() + res.samples[k].h
+    f = res.fit
+    return write_fit_png(path, t, "time (s)" + (", flights end to end" if len(res.samples) > 1 else ""),
+                         COMPONENTS, f.fitted + f.residuals, f.fitted, "flight: measured and fitted (filtered)",
+                         lines=True)
