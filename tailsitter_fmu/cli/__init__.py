@@ -12,7 +12,7 @@ import importlib
 import sys
 from pathlib import Path
 
-COMMANDS = ("trim", "simulate", "sweep", "controller")
+COMMANDS = ("trim", "simulate", "sweep", "controller", "identify")
 
 
 class UserError(Exception):

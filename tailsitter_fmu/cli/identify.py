@@ -1,0 +1,116 @@
+"""``tailsitter-fmu identify windtunnel DATA.csv | flight LOG [LOG ...] --out vehicle.toml``: the phi
+parameters of your tail sitter, with their uncertainty, from a static wind-tunnel campaign or from
+flight data (docs/identification.md).
+
+Writes the parameter file (the format ``--params`` reads), a text report (estimates, standard errors,
+95 % intervals, correlations, residuals per component, what was kept and why) and a PNG of the
+measured against the fitted values with the residuals.  A design that cannot determine a parameter
+is refused, naming it and what it needs.  Bad input prints ``error: ...``, exits 2 and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from . import UserError
+from ..files import check_writable
+from ..parameters import load_parameter_file, parse_assignments, with_overrides
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, metavar="vehicle.toml", help="the identified parameter file (TOML)")
+    p.add_argument("--params", metavar="FILE", help="given values (.toml or .json) over the defaults: the geometry, "
+                   "the starting values, the values of the parameters the data cannot determine")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a given value (repeatable)")
+    p.add_argument("--fix", action="append", default=[], metavar="NAME",
+                   help="keep this parameter at its given value instead of estimating it (repeatable)")
+    p.add_argument("--report", metavar="TXT", help="the text report (default: OUT with .report.txt)")
+    p.add_argument("--plot", metavar="PNG", help="the figure (default: OUT with .fit.png)")
+    p.add_argument("--pd-margin", type=float, default=None, metavar="X",
+                   help="smallest Schur pivot of Phi the estimate keeps (default 1e-4)")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("identify", help="identify the phi parameters from wind-tunnel or flight data",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="source_kind", required=True, metavar="{windtunnel,flight}")
+    wt = sub.add_parser("windtunnel", help="Cd0, Cy0, Cla, ac_offset, xi_f, xi_m, kf, km from a static campaign CSV",
+                        description="The wind-tunnel parameters from a static campaign (CSV format: "
+                        "docs/identification.md). " + __doc__.split("\n\n")[1])
+    wt.add_argument("data", metavar="DATA.csv", help="the campaign: one row per measurement")
+    _common(wt)
+    fl = sub.add_parser("flight", help="also the damping phi_mw_* and the inertias, from flight logs",
+                        description="An equation-error fit of the specific force and the angular acceleration. "
+                        "LOG: a result CSV of this project (or any CSV with its column names), an ArduPilot "
+                        ".bin or a PX4 .ulg log.")
+    fl.add_argument("logs", nargs="+", metavar="LOG", help="flight logs (several are fitted together)")
+    _common(fl)
+    fl.add_argument("--free", action="append", default=[], metavar="NAME",
+                    help="also estimate Jxz or phi (repeatable)")
+    fl.add_argument("--from", dest="t0", type=float, metavar="S", help="use the samples from this time on")
+    fl.add_argument("--to", dest="t1", type=float, metavar="S", help="use the samples up to this time")
+    fl.add_argument("--filter-window", type=float, default=None, metavar="S",
+                    help="Savitzky-Golay window of the filter (default 0.05 s, at least 5 samples)")
+    return p
+
+
+def _outputs(args: argparse.Namespace) -> tuple[Path, Path, Path]:
+    out = Path(args.out)
+    stem = out.with_suffix("") if out.suffix else out
+    report = Path(args.report) if args.report else Path(f"{stem}.report.txt")
+    plot = Path(args.plot) if args.plot else Path(f"{stem}.fit.png")
+    paths = [check_writable(p) for p in (out, report, plot)]
+    if len({p.resolve() for p in paths}) < 3:
+        raise UserError(f"--out, --report and --plot must be three different files (got {', '.join(map(str, paths))})")
+    return paths[0], paths[1], paths[2]
+
+
+def _given(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, float], str]:
+    extra: dict[str, float] = {}
+    if args.params:
+        extra.update(load_parameter_file(args.params))
+    extra.update(parse_assignments(args.set))
+    src = " and ".join(x for x in (args.params and f"{args.params}", args.set and "--set " + " ".join(args.set)) if x)
+    return with_overrides(None, extra), extra, src or "the defaults (the MAVion)"
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..identify.catalog import IdentificationError
+    from ..identify.constraints import DEFAULT_MARGIN
+    from ..identify.output import check_vehicle, parameter_text, write_parameters
+
+    params, extra, src = _given(args)
+    margin = DEFAULT_MARGIN if args.pd_margin is None else args.pd_margin
+    out, report_path, plot_path = _outputs(args)
+    try:
+        if args.source_kind == "windtunnel":
+            from ..identify import campaign, windtunnel as mod
+
+            res = mod.identify(campaign.read(args.data), params, fix=args.fix, margin=margin)
+            header = [f"identified by: tailsitter-fmu identify windtunnel {args.data}", f"given values: {src}"]
+        else:
+            from ..identify import flight as mod
+            from ..identify.flight_data import DEFAULT_WINDOW, read_flight
+
+            window = DEFAULT_WINDOW if args.filter_window is None else args.filter_window
+            if not window > 0.0:
+                raise UserError(f"--filter-window {window:g} must be > 0")
+            flights = [read_flight(p) for p in args.logs]
+            res = mod.identify(flights, params, fix=args.fix, free=args.free, window=window, t0=args.t0,
+                               t1=args.t1, margin=margin, sources=list(args.logs))
+            header = [f"identified by: tailsitter-fmu identify flight {' '.join(args.logs)}", f"given values: {src}"]
+        check_vehicle(res.params)
+        text = mod.report(res, src)
+        mod.figure(res, plot_path)
+    except IdentificationError as e:
+        raise UserError(str(e)) from None
+    with_report = header + [f"report: {report_path}", "estimated: " + ", ".join(res.fit.names)]
+    from ..files import atomic_open
+
+    with atomic_open(report_path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(text)
+    write_parameters(out, parameter_text(res.fit, res.params, extra, with_report))
+    print("\n".join(text.splitlines()[:len(res.fit.names) + 8]))
+    print(f"wrote {out}, {report_path}, {plot_path}")
+    return 0
