@@ -41,7 +41,10 @@ def check(J: np.ndarray, names: tuple[str, ...], what: str = "the data") -> floa
             f"Add such measurements, or keep the given value{'s' if len(zero) > 1 else ''} with "
             + " ".join(f"--fix {n}" for n in zero))
     U = J / norms
-    s, vt = np.linalg.svd(U, full_matrices=False)[1:]
+    lam = np.linalg.eigvalsh(U.T @ U)            # sigma^2: cheap, and exact enough far from singular
+    if lam[0] > 1e-12 * lam[-1]:
+        return float(np.sqrt(lam[-1] / lam[0]))
+    s, vt = np.linalg.svd(U, full_matrices=False)[1:]   # near-singular: the singular values themselves
     rel = s / s[0]
     bad = np.nonzero(rel < RCOND)[0]
     if bad.size:
