@@ -56,6 +56,13 @@ def _inertia(p: Mapping[str, complex]) -> np.ndarray:
     return np.array([[p["Jxx"], p["Jxy"], p["Jxz"]], [p["Jxy"], p["Jyy"], p["Jyz"]], [p["Jxz"], p["Jyz"], p["Jzz"]]])
 
 
+def _dot(X: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """X @ b without turning a real X into a complex copy for a complex b."""
+    if np.iscomplexobj(b) and not np.iscomplexobj(X):
+        return X @ b.real + 1j * (X @ b.imag)
+    return X @ b
+
+
 class _Segment:
     """One flight's filtered regressors: the fitted values are linear in the lifted coefficients and
     in the inertia's entries once the flow is filtered (the filters are linear), so the filtering is
@@ -72,36 +79,56 @@ class _Segment:
         self.measured = np.hstack([apply(s.S, s.accel)[v], apply(s.D, om)[v]])
         gyro = np.cross(om[:, None, :], np.einsum("eij,nj->nei", _E, om))      # (N, 6, 3): w x (E_e w)
         self.gyro = self._moment_filter(gyro, gyro)[v]                          # (Nv, 6, 3)
+        # the parts without eta, filtered once
+        self.Fp = apply(s.S, self.reg_out.Xp[:, :3])[v] / self.m
+        self.F0 = apply(s.S, self.reg_out.g0[:, :3])[v] / self.m
+        self.Mp = self._moment_filter(self.reg_m.Xp[:, 3:], self.reg_p.Xp[:, 3:])[v]
+        self.M0 = self._moment_filter(self.reg_m.g0[:, 3:], self.reg_p.g0[:, 3:])[v]
         self._cache: tuple[float, tuple] | None = None
 
     def _moment_filter(self, at_minus: np.ndarray, at_plus: np.ndarray) -> np.ndarray:
         intervals = 0.5 * (at_plus[:-1] + at_minus[1:])     # trapezoid of each step with its own input
         return apply_intervals(self.s.K, intervals, self.s.n)
 
-    def filtered(self, phi: complex) -> tuple:
-        if self._cache is not None and not isinstance(phi, complex) and self._cache[0] == phi:
-            return self._cache[1]
+    def _eta_part(self, phi: float) -> tuple:
+        """The filtered freestream columns at phi, and their derivatives with respect to phi."""
         v = self.s.valid
-        Xo = self.reg_out.eta(phi)[:, None, None] * self.reg_out.Xq[:, :3] + self.reg_out.Xp[:, :3]
-        F = apply(self.s.S, Xo)[v] / self.m
-        F0 = apply(self.s.S, self.reg_out.g0[:, :3])[v] / self.m
-        Xm = self.reg_m.eta(phi)[:, None, None] * self.reg_m.Xq[:, 3:] + self.reg_m.Xp[:, 3:]
-        Xp = Xm if self.reg_p is self.reg_m else (
-            self.reg_p.eta(phi)[:, None, None] * self.reg_p.Xq[:, 3:] + self.reg_p.Xp[:, 3:])
-        M = self._moment_filter(Xm, Xp)[v]
-        M0 = self._moment_filter(self.reg_m.g0[:, 3:], self.reg_p.g0[:, 3:])[v]
-        out = (F, F0, M, M0)
-        if not isinstance(phi, complex):
-            self._cache = (phi, out)
-        return out
+
+        def part(reg, weights):
+            return weights[:, None, None] * reg.Xq
+
+        def eta_and_rate(reg):
+            eta = reg.eta(phi)
+            return eta, np.divide(0.5 * reg.bw2, eta, out=np.zeros_like(eta), where=eta > 0.0)
+
+        eo, do = eta_and_rate(self.reg_out)
+        em, dm = eta_and_rate(self.reg_m)
+        ep, dp = (em, dm) if self.reg_p is self.reg_m else eta_and_rate(self.reg_p)
+        F = apply(self.s.S, part(self.reg_out, eo)[:, :3])[v] / self.m
+        dF = apply(self.s.S, part(self.reg_out, do)[:, :3])[v] / self.m
+        M = self._moment_filter(part(self.reg_m, em)[:, 3:], part(self.reg_p, ep)[:, 3:])[v]
+        dM = self._moment_filter(part(self.reg_m, dm)[:, 3:], part(self.reg_p, dp)[:, 3:])[v]
+        return F, dF, M, dM
+
+    def filtered(self, phi: complex) -> tuple:
+        """(F, F0, M, M0): the filtered force and moment columns at phi; a complex phi (a complex step)
+        through the derivatives at its real part: exact to the step's second order, i.e. round-off."""
+        re = float(np.real(phi))
+        if self._cache is None or self._cache[0] != re:
+            F, dF, M, dM = self._eta_part(re)
+            self._cache = (re, (F + self.Fp, dF, M + self.Mp, dM))
+        F, dF, M, dM = self._cache[1]
+        if isinstance(phi, complex) and np.imag(phi) != 0.0:
+            F, M = F + 1j * np.imag(phi) * dF, M + 1j * np.imag(phi) * dM
+        return F, self.F0, M, self.M0
 
     def model(self, p: Mapping[str, complex]) -> np.ndarray:
         F, F0, M, M0 = self.filtered(p["phi"])
         beta = coefficients(p)
         Jm = _inertia(p)
         jv = np.array([p[n] for n in J_ENTRIES])
-        torque = M @ beta + M0 - np.einsum("nei,e->ni", self.gyro, jv)
-        return np.hstack([F @ beta + F0, torque @ np.linalg.inv(Jm).T])
+        torque = _dot(M, beta) + M0 - _dot(self.gyro.transpose(0, 2, 1), jv)
+        return np.hstack([_dot(F, beta) + F0, torque @ np.linalg.inv(Jm).T])
 
 
 def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray], params: Mapping[str, float],

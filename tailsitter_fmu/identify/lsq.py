@@ -228,7 +228,7 @@ def _covariance(pr: Problem, J: np.ndarray, res_w: np.ndarray) -> np.ndarray:
         S = g.T @ g
         for lag in range(1, pr.hac_lag + 1):
             wl = 1.0 - lag / (pr.hac_lag + 1.0)
-            G = g[lag:].T @ g[:-lag]
+            G = np.einsum("ij,ik->jk", g[lag:], g[:-lag])   # (a strided matmul is 30 x slower here)
             S += wl * (G + G.T)
         Hi = Hi @ S @ Hi
     return Hi / np.outer(d, d)
@@ -249,10 +249,12 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     theta = theta0.copy()
     passes = 0
     for passes in range(1, max_passes + 1):
+        before = theta
         theta = _lm(pr, theta, w, scales)
         sigma = _sigma(pr, pr.y - _eval(pr, theta), dof)
         w_new = 1.0 / sigma
-        done = np.max(np.abs(w_new / w - 1.0)) < 1e-4
+        # the weights settled, or (noise-free data: rms at round-off) the estimate no longer moves
+        done = np.max(np.abs(w_new / w - 1.0)) < 1e-4 or (passes > 1 and np.max(np.abs(theta - before) / scales) < 1e-12)
         w = w_new
         if done:
             break

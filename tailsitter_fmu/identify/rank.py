@@ -2,9 +2,10 @@
 
 Two checks on the (weighted) Jacobian of the fitted values with respect to the free parameters:
 
-1. a parameter whose column is negligible (below ``ZERO`` of the largest column in every fitted
-   component) is not excited at all by the data (no elevon deflection: xi_f, xi_m; counter-rotating
-   propellers at equal speeds: km; no rates: phi_mw_*);
+1. a parameter whose column is negligible (below ``ZERO`` of the largest column; the caller weights
+   the components so that their sizes compare: each group of one unit to unit rms) is not excited at
+   all by the data (no elevon deflection: xi_f, xi_m; counter-rotating propellers at equal speeds:
+   km; no rates: phi_mw_*; a longitudinal flight's lateral motion at round-off);
 2. otherwise the columns, each scaled to unit length, are tested by their singular values: a
    relative singular value below ``RCOND`` means a combination of parameters that changes no
    fitted value; the parameters that carry that combination are named.
@@ -26,14 +27,11 @@ def _needs(names: list[str]) -> str:
 
 def check(J: np.ndarray, names: tuple[str, ...], what: str = "the data") -> float:
     """Raise IdentificationError if ``J`` (N samples, C components, p = len(names) parameters: the
-    weighted Jacobian of the fitted values) cannot determine every parameter; return the condition
-    number of the unit-column Jacobian."""
-    J = np.asarray(J, dtype=float)
-    per = np.sqrt(np.einsum("ncp,ncp->cp", J, J))          # each column's size in each component
-    excited = np.any(per > ZERO * per.max(axis=1, keepdims=True), axis=0) & (per.max(axis=0) > 0.0)
-    J = J.reshape(-1, len(names))
+    Jacobian of the fitted values, weighted as the module doc says) cannot determine every parameter;
+    return the condition number of the unit-column Jacobian."""
+    J = np.asarray(J, dtype=float).reshape(-1, len(names))
     norms = np.sqrt(np.einsum("ij,ij->j", J, J))
-    zero = [n for n, e in zip(names, excited) if not e]
+    zero = [n for n, v in zip(names, norms) if not v > ZERO * norms.max()]
     if zero:
         raise IdentificationError(
             f"{what} cannot determine {', '.join(zero)}: no sample excites {'it' if len(zero) == 1 else 'them'} "
