@@ -6,8 +6,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 from ..variables import BY_NAME
 
 
@@ -20,7 +18,6 @@ WINDTUNNEL: tuple[str, ...] = ("Cd0", "Cy0", "Cla", "ac_offset", "xi_f", "xi_m",
 FLIGHT: tuple[str, ...] = WINDTUNNEL + ("phi_mw_p", "phi_mw_q", "phi_mw_r", "Jxx", "Jyy", "Jzz")
 # Estimable on request (--free): the product of inertia of an xz-symmetric vehicle and the phi norm weight.
 FLIGHT_OPTIONAL: tuple[str, ...] = ("Jxz", "phi")
-INERTIAS: tuple[str, ...] = ("Jxx", "Jyy", "Jzz", "Jxy", "Jxz", "Jyz")
 
 # Typical magnitudes: the step scale of the complex-step derivatives and of the solver, when the given
 # value is zero.
@@ -72,7 +69,3 @@ def free_set(default: tuple[str, ...], optional: tuple[str, ...], fix: list[str]
     if not names:
         raise IdentificationError("every parameter is fixed: nothing to estimate")
     return tuple(names)
-
-
-def given(params: Mapping[str, float], names: tuple[str, ...]) -> list[float]:
-    return [float(params[n]) for n in names]
