@@ -63,7 +63,8 @@ def _coverage(measured) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, 
     given = with_overrides(None, {})
     ratio, z = [], []
     for seed in range(SEEDS):
-        fit = windtunnel.identify(campaign.from_arrays(cond, synthetic.noisy(wrench, SIGMA_F, SIGMA_M, seed)), given).fit
+        noisy = synthetic.noisy(wrench, SIGMA_F, SIGMA_M, seed)
+        fit = windtunnel.identify(campaign.from_arrays(cond, noisy), given).fit
         t = np.array([truth[n] for n in fit.names])
         ratio.append(np.abs(fit.estimate - t) / ((fit.ci[:, 1] - fit.ci[:, 0]) / 2.0))
         z.append((fit.estimate - t) / fit.se)

@@ -166,8 +166,13 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     n = t.size
     if n < 20:
         raise IdentificationError(f"{source}: {n} samples are too few for a flight fit")
-    for name in REQUIRED:
-        bad = np.nonzero(~np.isfinite(_col(cols, name)))[0]
+    used = REQUIRED + tuple(c for c in ("vel_n", "vel_e", "vel_d", "u", "v", "w", "accel_x", "accel_y", "accel_z")
+                            + WIND + ("airspeed", "ground_force") + tuple(f"{a}_act" for a in ACTUATORS) if c in cols)
+    for name in used:
+        x = _col(cols, name)
+        if x.shape != t.shape:
+            raise IdentificationError(f"{source}: column {name} has {x.size} samples, time has {t.size}")
+        bad = np.nonzero(~np.isfinite(x))[0]
         if bad.size:
             raise IdentificationError(f"{source}: column {name} is not finite at t = {t[bad[0]]:g} s "
                                       f"({bad.size} samples)")
@@ -197,8 +202,8 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     if all(c in cols for c in WIND):
         wind = _stack(cols, WIND)
         wprev = np.vstack([wind[:1], wind[:-1]])
-        wind_out = wind
-        if "airspeed" in cols and np.any(wind != wprev):
+        wind_out = wprev if kind == "simulate" else wind
+        if kind != "log" and "airspeed" in cols and np.any(wind != wprev):   # the airspeed output tells
             def err(wd):
                 va = np.einsum("kji,kj->ki", R, vel - wd)
                 return np.max(np.abs(np.linalg.norm(va, axis=1) - _col(cols, "airspeed")))
@@ -238,8 +243,11 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     if np.count_nonzero(valid) < 20:
         raise IdentificationError(f"{source}: only {int(np.count_nonzero(valid))} samples in the air within the "
                                   "time range: nothing to fit")
-    return FlightSamples(source, t, h, om, acc, flow(out_u, wind_out, rate), flow(u_minus, wind_minus, rate),
-                         flow(u_plus, wind_plus, rate), valid, window, D, S, K, tuple(notes))
+    f_minus = flow(u_minus, wind_minus, rate)
+    f_plus = f_minus if u_plus is u_minus and wind_plus is wind_minus else flow(u_plus, wind_plus, rate)
+    f_out = (f_minus if out_u is u_minus and wind_out is wind_minus else
+             f_plus if out_u is u_plus and wind_out is wind_plus else flow(out_u, wind_out, rate))
+    return FlightSamples(source, t, h, om, acc, f_out, f_minus, f_plus, valid, window, D, S, K, tuple(notes))
 
 
 def read_flight(path: str | Path, mixer=None) -> dict[str, np.ndarray]:
@@ -266,7 +274,7 @@ def read_flight(path: str | Path, mixer=None) -> dict[str, np.ndarray]:
         except ImportError as e:
             raise IdentificationError(f"{str(p)!r}: reading {suffix} logs needs the module tailsitter_fmu.logs, "
                                       f"which cannot be imported here ({e}); convert the log to a CSV with the "
-                                      "FMU's column names, or install a version of tailsitter-fmu that has it") from None
+                                      "FMU's column names, or install a tailsitter-fmu that has it") from None
         try:
             cols = read_log(p, mixer=mixer)
         except (ValueError, OSError) as e:

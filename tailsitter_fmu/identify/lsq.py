@@ -254,7 +254,8 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
         sigma = _sigma(pr, pr.y - _eval(pr, theta), dof)
         w_new = 1.0 / sigma
         # the weights settled, or (noise-free data: rms at round-off) the estimate no longer moves
-        done = np.max(np.abs(w_new / w - 1.0)) < 1e-4 or (passes > 1 and np.max(np.abs(theta - before) / scales) < 1e-12)
+        still = passes > 1 and np.max(np.abs(theta - before) / scales) < 1e-12
+        done = np.max(np.abs(w_new / w - 1.0)) < 1e-4 or still
         w = w_new
         if done:
             break

@@ -27,7 +27,7 @@ def estimates(fit: Fit) -> list[str]:
         e, s = fit.estimate[k], fit.se[k]
         rel = f"{s / abs(e):8.1e}" if e != 0.0 else f"{'-':>8}"
         # enough digits that the interval's ends differ (two beyond the standard error's)
-        digits = min(17, max(4, int(math.ceil(math.log10(max(abs(e), 1e-300) / s))) + 2)) if s > 0.0 else 17
+        digits = min(12, max(4, int(math.ceil(math.log10(max(abs(e), 1e-300) / s))) + 2)) if s > 0.0 else 12
         interval = f"[{fit.ci[k, 0]:.{digits}g}, {fit.ci[k, 1]:.{digits}g}]"
         out.append(f"  {n:<10} {fit.given[k]:13.6g} {e:13.7g} {s:11.3g} {rel}  {interval:<40} {catalog.unit(n)}")
     return out
@@ -80,7 +80,8 @@ def phi_definiteness(fit: Fit, params: Mapping[str, float], margin: float) -> li
     need_r = un["ac_offset"] ** 2 * un["Cy0"] / b ** 2
     if "phi_mw_q" not in fit.names and need_q >= params["phi_mw_q"]:
         out.append(f"  With that estimate Phi needs phi_mw_q > {need_q:.4g} (given {params['phi_mw_q']:g}): the pitch "
-                   "damping, which this data cannot measure, is probably larger than given (identify it from a flight).")
+                   "damping, which these data cannot measure, is probably larger than given (identify it from a "
+                   "flight).")
     if "phi_mw_r" not in fit.names and need_r >= params["phi_mw_r"]:
         out.append(f"  With that estimate Phi needs phi_mw_r > {need_r:.4g} (given {params['phi_mw_r']:g}).")
     out.append("  The standard errors are those of the estimate restricted to the active constraints (a boundary "

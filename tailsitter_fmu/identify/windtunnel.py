@@ -58,7 +58,8 @@ def identify(camp: Campaign, params: Mapping[str, float], fix: list[str] | None 
         return reg.wrench(coefficients(p), phi)
 
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
-    pr = Problem(names, dict(params), model, camp.wrench, WRENCH, cons, 0, f"the campaign {camp.source}", (0, 0, 0, 1, 1, 1))
+    pr = Problem(names, dict(params), model, camp.wrench, WRENCH, cons, 0, f"the campaign {camp.source}",
+                 (0, 0, 0, 1, 1, 1))
     f = fit(pr)
     return TunnelResult(camp, f, f.params, tuple(fix), margin, _notes(camp, f.params))
 
