@@ -96,6 +96,16 @@ def test_phi_and_jxz_are_identified_when_freed(turn_csv: Path) -> None:
     assert max(_rel(res.params, MOMENT_SIDE).values()) < 2e-3
 
 
+def test_without_an_accelerometer_the_velocity_is_differentiated(turn_csv: Path) -> None:
+    """No accel columns: the specific force from D[vel], the model's force through the same filter
+    (in NED axes over the intervals, then back in body axes): measured 2.2e-3 at worst (ac_offset)."""
+    cols = {k: v for k, v in read_flight(turn_csv).items() if not k.startswith("accel_")}
+    res = flight.identify(cols, with_overrides(None, {}))
+    assert any("differentiated velocity" in n for n in res.notes)
+    rel = _rel(res.params, FORCE_SIDE + MOMENT_SIDE)
+    assert max(rel.values()) < 5e-3, rel
+
+
 def test_a_log_of_a_flight_with_actuator_lags(fmu_path: Path, tmp_path: Path) -> None:
     """The columns a log reader gives (tailsitter_fmu.logs: no *_act, no FMU-only outputs; the actuators
     those acting on the airframe, as from ESC telemetry and servo feedback), of a flight with the FMU's

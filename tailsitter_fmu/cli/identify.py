@@ -94,8 +94,6 @@ def run(args: argparse.Namespace) -> int:
             from ..identify.flight_data import DEFAULT_WINDOW, read_flight
 
             window = DEFAULT_WINDOW if args.filter_window is None else args.filter_window
-            if not window > 0.0:
-                raise UserError(f"--filter-window {window:g} must be > 0")
             flights = [read_flight(p) for p in args.logs]
             res = mod.identify(flights, params, fix=args.fix, free=args.free, window=window, t0=args.t0,
                                t1=args.t1, margin=margin, sources=list(args.logs))

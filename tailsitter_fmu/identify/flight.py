@@ -80,11 +80,22 @@ class _Segment:
         gyro = np.cross(om[:, None, :], np.einsum("eij,nj->nei", _E, om))      # (N, 6, 3): w x (E_e w)
         self.gyro = self._moment_filter(gyro, gyro)[v]                          # (Nv, 6, 3)
         # the parts without eta, filtered once
-        self.Fp = apply(s.S, self.reg_out.Xp[:, :3])[v] / self.m
-        self.F0 = apply(s.S, self.reg_out.g0[:, :3])[v] / self.m
+        self.Fp = self._force_filter(self.reg_m.Xp, self.reg_p.Xp, self.reg_out.Xp)
+        self.F0 = self._force_filter(self.reg_m.g0[..., None], self.reg_p.g0[..., None], self.reg_out.g0[..., None])[..., 0]
         self.Mp = self._moment_filter(self.reg_m.Xp[:, 3:], self.reg_p.Xp[:, 3:])[v]
         self.M0 = self._moment_filter(self.reg_m.g0[:, 3:], self.reg_p.g0[:, 3:])[v]
         self._cache: tuple[float, tuple] | None = None
+
+    def _force_filter(self, minus: np.ndarray, plus: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The model's specific force (N, 6, k) columns filtered as the measured one: smoothed at the
+        samples (an accelerometer), or, from a differentiated velocity, averaged over the intervals in
+        NED axes with the derivative's weights and turned back into each sample's body axes."""
+        v = self.s.valid
+        if not self.s.velocity_force:
+            return apply(self.s.S, out[:, :3])[v] / self.m
+        R = self.s.R
+        ned = self._moment_filter(np.einsum("nij,njk->nik", R, minus[:, :3]), np.einsum("nij,njk->nik", R, plus[:, :3]))
+        return np.einsum("nji,njk->nik", R[v], ned[v]) / self.m
 
     def _moment_filter(self, at_minus: np.ndarray, at_plus: np.ndarray) -> np.ndarray:
         intervals = 0.5 * (at_plus[:-1] + at_minus[1:])     # trapezoid of each step with its own input
@@ -104,8 +115,8 @@ class _Segment:
         eo, do = eta_and_rate(self.reg_out)
         em, dm = eta_and_rate(self.reg_m)
         ep, dp = (em, dm) if self.reg_p is self.reg_m else eta_and_rate(self.reg_p)
-        F = apply(self.s.S, part(self.reg_out, eo)[:, :3])[v] / self.m
-        dF = apply(self.s.S, part(self.reg_out, do)[:, :3])[v] / self.m
+        F = self._force_filter(part(self.reg_m, em), part(self.reg_p, ep), part(self.reg_out, eo))
+        dF = self._force_filter(part(self.reg_m, dm), part(self.reg_p, dp), part(self.reg_out, do))
         M = self._moment_filter(part(self.reg_m, em)[:, 3:], part(self.reg_p, ep)[:, 3:])[v]
         dM = self._moment_filter(part(self.reg_m, dm)[:, 3:], part(self.reg_p, dp)[:, 3:])[v]
         return F, dF, M, dM
@@ -143,6 +154,12 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
     sources = sources or [f"flight {k + 1}" for k in range(len(flights))]
     fix, free = list(fix or []), list(free or [])
     names = catalog.free_set(catalog.FLIGHT, catalog.FLIGHT_OPTIONAL, fix, free)
+    if not margin > 0.0:
+        raise catalog.IdentificationError(f"the positive-definiteness margin {margin:g} must be > 0")
+    if not window > 0.0:
+        raise catalog.IdentificationError(f"the filter window {window:g} s must be > 0")
+    if t0 is not None and t1 is not None and not t1 > t0:
+        raise catalog.IdentificationError(f"the time range --from {t0:g} --to {t1:g} is empty")
     segs = [samples(c, params, window, t0, t1, src) for c, src in zip(flights, sources)]
     parts = [_Segment(s, params) for s in segs]
     y = np.vstack([g.measured for g in parts])

@@ -50,7 +50,7 @@ class FlightSamples:
     time: np.ndarray            # (N,)
     h: float                    # sample interval
     omega: np.ndarray           # (N, 3) body rates
-    accel: np.ndarray           # (N, 3) measured specific force at the CG (unfiltered)
+    accel: np.ndarray           # (N, 3) measured specific force at the CG, body axes; see velocity_force
     flow_out: Flow              # the flow of the specific-force samples
     flow_minus: Flow            # left limits at the samples (the moment trapezoid)
     flow_plus: Flow             # right limits
@@ -60,6 +60,8 @@ class FlightSamples:
     S: np.ndarray               # (window,) smoothing coefficients
     K: np.ndarray               # (window-1,) interval weights of D (times h: sum 1), intervals k-H .. k+H-1
     notes: tuple[str, ...]
+    R: np.ndarray               # (N, 3, 3) body -> NED
+    velocity_force: bool        # no accelerometer: accel is R^T (D[vel] - g), already filtered by D
 
     @property
     def n(self) -> int:
@@ -226,7 +228,8 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
             notes.append(f"specific force moved from the IMU at {r_imu.tolist()} m to the CG")
     else:
         acc = np.einsum("kji,kj->ki", R, apply(D, vel) - np.array([0.0, 0.0, params["g"]]))
-        notes.append("no accel columns: specific force from the differentiated velocity")
+        notes.append("no accel columns: specific force from the differentiated velocity (the model's force "
+                     "through the same derivative filter, in NED axes, then in the sample's body axes)")
     valid = np.zeros(n, dtype=bool)
     H = window // 2
     valid[H:n - H] = True
@@ -247,7 +250,8 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     f_plus = f_minus if u_plus is u_minus and wind_plus is wind_minus else flow(u_plus, wind_plus, rate)
     f_out = (f_minus if out_u is u_minus and wind_out is wind_minus else
              f_plus if out_u is u_plus and wind_out is wind_plus else flow(out_u, wind_out, rate))
-    return FlightSamples(source, t, h, om, acc, f_out, f_minus, f_plus, valid, window, D, S, K, tuple(notes))
+    return FlightSamples(source, t, h, om, acc, f_out, f_minus, f_plus, valid, window, D, S, K, tuple(notes), R,
+                         not all(c in cols for c in ("accel_x", "accel_y", "accel_z")))
 
 
 def read_flight(path: str | Path, mixer=None) -> dict[str, np.ndarray]:
