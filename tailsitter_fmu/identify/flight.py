@@ -81,7 +81,8 @@ class _Segment:
         self.gyro = self._moment_filter(gyro, gyro)[v]                          # (Nv, 6, 3)
         # the parts without eta, filtered once
         self.Fp = self._force_filter(self.reg_m.Xp, self.reg_p.Xp, self.reg_out.Xp)
-        self.F0 = self._force_filter(self.reg_m.g0[..., None], self.reg_p.g0[..., None], self.reg_out.g0[..., None])[..., 0]
+        g0 = [r.g0[..., None] for r in (self.reg_m, self.reg_p, self.reg_out)]
+        self.F0 = self._force_filter(*g0)[..., 0]
         self.Mp = self._moment_filter(self.reg_m.Xp[:, 3:], self.reg_p.Xp[:, 3:])[v]
         self.M0 = self._moment_filter(self.reg_m.g0[:, 3:], self.reg_p.g0[:, 3:])[v]
         self._cache: tuple[float, tuple] | None = None
