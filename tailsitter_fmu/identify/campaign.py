@@ -44,14 +44,19 @@ class Campaign:
         return self.conditions[:, CONDITIONS.index(name)]
 
     def air_velocity(self) -> np.ndarray:
-        """(N, 3) body-axis air velocity from airspeed, alpha, beta."""
-        V = self.column("airspeed")
-        a, b = np.radians(self.column("alpha_deg")), np.radians(self.column("beta_deg"))
-        return np.stack([V * np.cos(a) * np.cos(b), V * np.sin(b), V * np.sin(a) * np.cos(b)], axis=1)
+        return air_velocity(self.conditions)
 
     def flow(self) -> Flow:
         c = self.conditions
         return Flow(self.air_velocity(), np.zeros((self.n, 3)), c[:, 3:5].copy(), c[:, 5:7].copy())
+
+
+def air_velocity(conditions: np.ndarray) -> np.ndarray:
+    """(N, 3) body-axis air velocity of conditions (N, 7): u = V cos(alpha) cos(beta), v = V sin(beta),
+    w = V sin(alpha) cos(beta)."""
+    V = conditions[:, 0]
+    a, b = np.radians(conditions[:, 1]), np.radians(conditions[:, 2])
+    return np.stack([V * np.cos(a) * np.cos(b), V * np.sin(b), V * np.sin(a) * np.cos(b)], axis=1)
 
 
 def from_arrays(conditions: np.ndarray, wrench: np.ndarray, source: str = "<arrays>") -> Campaign:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from . import catalog
 from .constraints import DEFAULT_MARGIN, bound_constraints, phi_constraints, relevant
 from .flight_data import DEFAULT_WINDOW, FlightSamples, apply, apply_intervals, samples
 from .lsq import Fit, Problem, fit
-from .regressors import coefficients, regressors
+from .regressors import Regressors, coefficients, regressors
 
 COMPONENTS = ("accel_x", "accel_y", "accel_z", "angacc_x", "angacc_y", "angacc_z")
 HAC_SECONDS = 0.5   # the residual correlation the flight's standard errors allow for
@@ -106,10 +107,10 @@ class _Segment:
         """The filtered freestream columns at phi, and their derivatives with respect to phi."""
         v = self.s.valid
 
-        def part(reg, weights):
+        def part(reg: Regressors, weights: np.ndarray) -> np.ndarray:
             return weights[:, None, None] * reg.Xq
 
-        def eta_and_rate(reg):
+        def eta_and_rate(reg: Regressors) -> tuple[np.ndarray, np.ndarray]:
             eta = reg.eta(phi)
             return eta, np.divide(0.5 * reg.bw2, eta, out=np.zeros_like(eta), where=eta > 0.0)
 
@@ -165,7 +166,7 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
     parts = [_Segment(s, params) for s in segs]
     y = np.vstack([g.measured for g in parts])
 
-    def model(p):
+    def model(p: Mapping[str, complex]) -> np.ndarray:
         return np.vstack([g.model(p) for g in parts])
 
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
@@ -205,7 +206,7 @@ def report(res: FlightResult, given: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(res: FlightResult, path) -> dict:
+def figure(res: FlightResult, path: str | Path) -> dict[str, tuple[int, int, int, int]]:
     """Measured against fitted specific force and angular acceleration over time, with the residuals."""
     from .plots import write_fit_png
 

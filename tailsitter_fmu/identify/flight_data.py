@@ -126,11 +126,12 @@ def _col(cols: Mapping[str, np.ndarray], name: str) -> np.ndarray:
     return np.asarray(cols[name], dtype=float)
 
 
-def _stack(cols, names) -> np.ndarray:
+def _stack(cols: Mapping[str, np.ndarray], names: tuple[str, ...] | list[str]) -> np.ndarray:
     return np.stack([_col(cols, n) for n in names], axis=1)
 
 
-def _limits(cols, params) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+def _limits(cols: Mapping[str, np.ndarray],
+            params: Mapping[str, float]) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
     """(kind, actuators acting in the row's outputs, left limits, right limits); kind: "runner",
     "simulate" (inputs held over each step, recorded after / before they were set), "lags" (a
     project's result with actuator dynamics) or "log" (continuous samples)."""
@@ -206,7 +207,7 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
         wprev = np.vstack([wind[:1], wind[:-1]])
         wind_out = wprev if kind == "simulate" else wind
         if kind != "log" and "airspeed" in cols and np.any(wind != wprev):   # the airspeed output tells
-            def err(wd):
+            def err(wd: np.ndarray) -> float:
                 va = np.einsum("kji,kj->ki", R, vel - wd)
                 return np.max(np.abs(np.linalg.norm(va, axis=1) - _col(cols, "airspeed")))
             wind_out = wind if err(wind) <= err(wprev) else wprev
@@ -215,7 +216,7 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
         wind = wind_out = wind_minus = wind_plus = np.zeros((n, 3))
         notes.append("no wind columns: the air velocity is the inertial velocity (a wind would bias the estimates)")
 
-    def flow(u, wd, rate):
+    def flow(u: np.ndarray, wd: np.ndarray, rate: np.ndarray | None) -> Flow:
         return Flow(np.einsum("kji,kj->ki", R, vel - wd), om, u[:, :2].copy(), u[:, 2:].copy(), rate)
 
     rate = apply(D, out_u[:, :2]) if kind in ("lags", "log") else None
@@ -254,7 +255,7 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
                          not all(c in cols for c in ("accel_x", "accel_y", "accel_z")))
 
 
-def read_flight(path: str | Path, mixer=None) -> dict[str, np.ndarray]:
+def read_flight(path: str | Path, mixer: object = None) -> dict[str, np.ndarray]:
     """The columns of a flight file: a CSV (a result of this project, or any CSV with its column names)
     read here; an ArduPilot ``.bin`` or a PX4 ``.ulg`` log through ``tailsitter_fmu.logs.read_log``
     (``mixer``: its actuator mapping, None for its default)."""

@@ -11,28 +11,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .campaign import CONDITIONS, WRENCH
+from ..simulation import Instance, Unpacked, unpack
+from .campaign import CONDITIONS, WRENCH, air_velocity
+from .flight_data import rotation
 
 
-def fmu_wrench(fmu, params: Mapping[str, float], conditions: np.ndarray) -> np.ndarray:
+def fmu_wrench(fmu: str | Path | Unpacked, params: Mapping[str, float], conditions: np.ndarray) -> np.ndarray:
     """(N, 6) F_x..M_z of the FMU (a path or a ``simulation.Unpacked``) with ``params`` (FMU variable
     names) at rest, for conditions (N, 7) in the order of ``campaign.CONDITIONS``."""
-    from ..simulation import Instance, Unpacked, unpack
-
     owns = not isinstance(fmu, Unpacked)
     u = unpack(fmu) if owns else fmu
     inst = Instance(u, params=dict(params), name="windtunnel")
     try:
-        q = inst.get(["quat_w", "quat_x", "quat_y", "quat_z"])
-        w, a, b, c = q / np.linalg.norm(q)
-        R = np.array([[1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b)],
-                      [2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a)],
-                      [2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)]])
+        R = rotation(inst.get(["quat_w", "quat_x", "quat_y", "quat_z"])[None, :])[0]
         cond = np.asarray(conditions, dtype=float)
-        V = cond[:, 0]
-        al, be = np.radians(cond[:, 1]), np.radians(cond[:, 2])
-        va = np.stack([V * np.cos(al) * np.cos(be), V * np.sin(be), V * np.sin(al) * np.cos(be)], axis=1)
-        wind = -va @ R.T            # at rest: v_a = -D wind, so wind (NED) = -R v_a
+        wind = -air_velocity(cond) @ R.T            # at rest: v_a = -D wind, so wind (NED) = -R v_a
         out = np.empty((cond.shape[0], 6))
         for k in range(cond.shape[0]):
             inst.set(omega1=cond[k, 3], omega2=cond[k, 4], delta1=cond[k, 5], delta2=cond[k, 6],
@@ -83,7 +76,7 @@ def noisy(wrench: np.ndarray, sigma_force: float, sigma_moment: float, seed: int
     return wrench + rng.standard_normal(wrench.shape) * s
 
 
-def write_example(path: str | Path, fmu, params: Mapping[str, float], seed: int = 20,
+def write_example(path: str | Path, fmu: str | Path | Unpacked, params: Mapping[str, float], seed: int = 20,
                   sigma_force: float = 0.01, sigma_moment: float = 5e-4, header: str = "") -> None:
     """An example campaign file: ``standard_conditions`` through the FMU with ``params``, plus noise."""
     from ..files import atomic_open

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -54,7 +55,7 @@ def identify(camp: Campaign, params: Mapping[str, float], fix: list[str] | None 
     reg = regressors(camp.flow(), params)
     phi = params["phi"]
 
-    def model(p):
+    def model(p: Mapping[str, complex]) -> np.ndarray:
         return reg.wrench(coefficients(p), phi)
 
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
@@ -99,7 +100,7 @@ def report(res: TunnelResult, given: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(res: TunnelResult, path) -> dict:
+def figure(res: TunnelResult, path: str | Path) -> dict[str, tuple[int, int, int, int]]:
     """Measured against fitted F_x..M_z over alpha, with the residuals (plots.write_fit_png)."""
     from .plots import write_fit_png
 
