@@ -12,7 +12,7 @@ import importlib
 import sys
 from pathlib import Path
 
-COMMANDS = ("trim", "simulate", "sweep", "controller", "sitl", "export")
+COMMANDS = ("trim", "simulate", "sweep", "controller", "sitl", "identify", "export")
 
 
 class UserError(Exception):
