@@ -152,6 +152,8 @@ def bridge_backend(seconds: float, work: Path, fmu_unpacked, lib: Path) -> dict:
     if session.error:
         raise RuntimeError(session.error)
     return {"packets_per_s": st.packets / wall, "rtf": st.t / wall, "busy_us_per_frame": st.busy_s / st.steps * 1e6,
+            "fmu_us_per_frame": st.fmu_s / st.steps * 1e6, "json_us_per_frame": st.json_s / st.steps * 1e6,
+            "send_us_per_frame": st.send_s / st.steps * 1e6,
             "busy_of_frame_period": st.busy_s / st.steps * RATE, "busy_of_wall": st.busy_s / wall}
 
 
@@ -188,8 +190,10 @@ def main() -> int:
                      bridge_backend(args.seconds, work, u, lib))
                 runs[name].append(r)
                 print(f"{name:7s} {r['packets_per_s']:8.0f} packets/s  {r['rtf']:6.2f} x real time"
-                      + (f"  bridge {r['busy_us_per_frame']:.1f} us/frame = {100 * r['busy_of_frame_period']:.1f} % of"
-                         f" the frame period, {100 * r['busy_of_wall']:.1f} % of the wall time"
+                      + (f"  bridge {r['busy_us_per_frame']:.1f} us/frame (FMU {r['fmu_us_per_frame']:.1f}, JSON "
+                         f"{r['json_us_per_frame']:.1f}, sendto {r['send_us_per_frame']:.1f}) = "
+                         f"{100 * r['busy_of_frame_period']:.1f} % of the frame period, {100 * r['busy_of_wall']:.1f} % "
+                         "of the wall time"
                          if name == "bridge" else ""), flush=True)
         m = mission(tmp, lib, fmu)
     u.close()

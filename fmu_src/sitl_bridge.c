@@ -92,6 +92,7 @@ typedef struct {
     uint32_t frame_count;         /* of the last packet */
     uint64_t packets, steps, repeats, restarts;
     uint64_t busy_ns;             /* time spent serving packets (received -> reply sent) */
+    uint64_t fmu_ns, json_ns, send_ns;   /* ... of which: the FMU (set, step, get), the JSON, sendto */
     size_t rec_rows;              /* rows recorded by the last tss_serve call */
     uint16_t pwm[32];             /* of the last packet */
     int n_pwm;
@@ -263,6 +264,7 @@ static int serve_packet(Bridge *b, const unsigned char *p, int n, size_t *rows) 
         u[i] = x < c->lo[i] ? c->lo[i] : (x > c->hi[i] ? c->hi[i] : x);
     }
     double dt = 1.0 / (double)rate;
+    uint64_t t0 = now_ns();
     wind_at(c, b->st.t, u + 4);
     if (b->fmu.set_real(b->fmu.c, c->input_vr, TSS_N_INPUTS, u) > fmi2Warning)
         return fail(b, "fmi2SetReal of the inputs failed at t = %.6f s: %s", b->st.t, b->sink.last);
@@ -276,7 +278,14 @@ static int serve_packet(Bridge *b, const unsigned char *p, int n, size_t *rows) 
         return fail(b, "fmi2GetReal of the sensors failed at t = %.6f s: %s", b->st.t, b->sink.last);
     for (int i = 0; i < TSS_N_SENSORS; i++)
         if (!isfinite(y[i])) return fail(b, "sensor output %d is not finite at t = %.6f s", i, b->st.t);
-    if (format_reply(b, y) || send_reply(b)) return TSS_ERROR;
+    uint64_t t1 = now_ns();
+    if (format_reply(b, y)) return TSS_ERROR;
+    uint64_t t2 = now_ns();
+    if (send_reply(b)) return TSS_ERROR;
+    uint64_t t3 = now_ns();
+    b->st.fmu_ns += t1 - t0;
+    b->st.json_ns += t2 - t1;
+    b->st.send_ns += t3 - t2;
     b->started = 1;
     b->st.frame_count = count;
     b->st.frame_rate = (double)rate;

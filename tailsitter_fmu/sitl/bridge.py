@@ -72,7 +72,8 @@ class TssStatus(C.Structure):
     _fields_ = [
         ("t", D), ("frame_rate", D), ("frame_count", C.c_uint32),
         ("packets", C.c_uint64), ("steps", C.c_uint64), ("repeats", C.c_uint64), ("restarts", C.c_uint64),
-        ("busy_ns", C.c_uint64), ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
+        ("busy_ns", C.c_uint64), ("fmu_ns", C.c_uint64), ("json_ns", C.c_uint64), ("send_ns", C.c_uint64),
+        ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
         ("inputs", D * 4), ("peer", C.c_char * 64), ("error", C.c_char * 768),
     ]
 
@@ -118,7 +119,10 @@ class Status:
     steps: int
     repeats: int
     restarts: int
-    busy_s: float
+    busy_s: float                 # time in the C loop serving packets, of which:
+    fmu_s: float                  #   the FMU (set the inputs, step, get the sensors)
+    json_s: float                 #   writing the JSON line
+    send_s: float                 #   sendto
     pwm: tuple[int, ...]
     inputs: tuple[float, float, float, float]
     peer: str
@@ -196,7 +200,8 @@ class Bridge:
     def status(self) -> Status:
         s = self._st
         return Status(s.t, s.frame_rate, s.frame_count, s.packets, s.steps, s.repeats, s.restarts, s.busy_ns * 1e-9,
-                      tuple(s.pwm[: s.n_pwm]), tuple(s.inputs), s.peer.decode(errors="replace"))
+                      s.fmu_ns * 1e-9, s.json_ns * 1e-9, s.send_ns * 1e-9, tuple(s.pwm[: s.n_pwm]), tuple(s.inputs),
+                      s.peer.decode(errors="replace"))
 
     def close(self) -> None:
         if getattr(self, "_h", None):
