@@ -2,7 +2,8 @@
 cross-compilers and binary checks.  build.py at the top of the repository is its command line."""
 
 from .package import BuildError, build_fmu, check_binary, fmi_functions, fmi_headers, model_guid
-from .spec import ModelSpec, controller, tailsitter
+from .models import controller, tailsitter
+from .spec import ModelSpec
 from .toolchains import CFLAGS, HOST, SANITIZE_FLAGS, TARGETS, ToolchainError, parse_platforms
 
 __all__ = ["BuildError", "CFLAGS", "HOST", "ModelSpec", "SANITIZE_FLAGS", "TARGETS", "ToolchainError", "build_fmu",

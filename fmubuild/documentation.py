@@ -3,20 +3,18 @@
 from __future__ import annotations
 
 import html
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from .spec import ModelSpec
+from .spec import ModelSpec
 
 
-def _rows(spec: "ModelSpec") -> str:
+def _rows(spec: ModelSpec) -> str:
     return "\n".join(
         f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.vr}</td><td>{v.causality}</td>"
         f"<td>{html.escape(v.unit)}</td><td>{'' if v.start is None else html.escape(repr(v.start))}</td>"
         f"<td>{html.escape(v.description)}</td></tr>" for v in spec.variables)
 
 
-def tailsitter_documentation(spec: "ModelSpec", fmi_version: int) -> str:
+def tailsitter_documentation(spec: ModelSpec, fmi_version: int) -> str:
     rows = _rows(spec)
     api = "fmi2SetupExperiment" if fmi_version == 2 else "fmi3EnterInitializationMode"
     return f"""<!DOCTYPE html>
@@ -38,7 +36,7 @@ trailing edge down (nose-down moment). Solver: adaptive Dormand-Prince 5(4) hono
 """
 
 
-def controller_documentation(spec: "ModelSpec", fmi_version: int) -> str:
+def controller_documentation(spec: ModelSpec, fmi_version: int) -> str:
     rows = _rows(spec)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{spec.name} FMU</title>

@@ -8,15 +8,12 @@ HTML).  The plots, the timeline, the HUD and the readouts are drawn by the brows
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import viser
 
 from .cameras import MODES
 from .playback import SPEEDS
-
-if TYPE_CHECKING:
-    from .session import Session
+from .runview import ViewOptions
 
 
 def speed_label(s: float) -> str:
@@ -27,10 +24,15 @@ SHORTCUTS = ("Keys (3D view or plots focused): Space play/pause, \u2190/\u2192 s
              "+/\u2212 speed, Home/End, C camera, H HUD, P plots. Click or drag a chart or the timeline to seek.")
 
 
+# the View folder's checkboxes of scene options (ViewOptions fields), in order
+OPTION_BOXES = ("path", "track", "heights", "north", "grid", "air", "wind", "velocity", "thrust", "force", "axes")
+
+
 class Panels:
-    def __init__(self, s: "Session") -> None:
-        gui = s.gui
-        self.s = s
+    """The GUI elements of one tab; the tab (session.py) wires their handlers."""
+
+    def __init__(self, gui: viser.GuiApi, options: ViewOptions, live: bool, envelope_open: bool,
+                 export_default: Path) -> None:
         gui.configure_theme(control_width="medium", show_share_button=False)
         gui.main_panel.dock_right()
         with gui.add_folder("Playback"):
@@ -42,7 +44,7 @@ class Panels:
                                            hint="Chase: behind along the heading; Follow: keeps your orbit; "
                                                 "Side: from the left wing; Top: north up; Free: yours")
             self.reset_view = gui.add_button("Reset view", icon=viser.Icon.CAMERA)
-            self.live = gui.add_checkbox("Follow the live flight", True, visible=s.app.live is not None,
+            self.live = gui.add_checkbox("Follow the live flight", True, visible=live,
                                          hint="Show the newest simulated sample as it is computed")
             gui.add_markdown(f"<small>{SHORTCUTS}</small>")
         with gui.add_folder("Runs"):
@@ -52,7 +54,7 @@ class Panels:
             self.remove_last = gui.add_button("Remove the last run", icon=viser.Icon.TRASH, disabled=True)
             self.file_status = gui.add_markdown("")
         with gui.add_folder("View", expand_by_default=False):
-            o = s.options
+            o = options
             self.hud = gui.add_checkbox("HUD and readouts", True)
             self.plots = gui.add_checkbox("Plots panel", True)
             self.sky = gui.add_checkbox("Sky and ground", True)
@@ -69,38 +71,13 @@ class Panels:
             self.axes = gui.add_checkbox("Body axes (b1 red, b2 green, b3 blue)", o.axes)
             self.scale = gui.add_slider("Aircraft display scale", 1.0, 50.0, 1.0, o.display_scale,
                                         hint="Enlarge the aircraft to see it on a long flight path")
-        self.env_folder = gui.add_folder("Envelope", expand_by_default=s.app.envelope is not None)
+        self.env_folder = gui.add_folder("Envelope", expand_by_default=envelope_open)
         with gui.add_folder("Export", expand_by_default=False):
-            default = (s.app.source.with_suffix(".html") if s.app.source else Path("flight.html"))
-            self.export_path = gui.add_text("Output file", str(default))
+            self.export_path = gui.add_text("Output file", str(export_default))
             self.export_button = gui.add_button("Export offline HTML", icon=viser.Icon.DOWNLOAD)
             self.export_status = gui.add_markdown("")
         # the overlay's commands come back through this hidden field (overlay.parse_command)
         self.bridge = gui.add_text("tsv-bridge", "", visible=False)
-        self._wire()
-
-    def _wire(self) -> None:
-        s = self.s
-        self.time_slider.on_update(s.on_slider)
-        self.play_button.on_click(lambda _: s.toggle_play())
-        self.speed.on_update(lambda _: s.set_speed(float(str(self.speed.value).lstrip("x"))))
-        self.loop.on_update(lambda _: setattr(s.playback, "loop", bool(self.loop.value)))
-        self.camera.on_update(lambda _: s.set_camera(str(self.camera.value)))
-        self.reset_view.on_click(lambda _: s.reset_camera())
-        self.live.on_update(lambda _: s.set_live_follow(bool(self.live.value)))
-        self.upload.on_upload(lambda e: s.app.on_upload(e, replace=True))
-        self.add_upload.on_upload(lambda e: s.app.on_upload(e, replace=False))
-        self.remove_last.on_click(lambda e: s.app.remove_last_run(e.client))
-        self.hud.on_update(lambda _: s.set_overlay_option("hud", bool(self.hud.value)))
-        self.plots.on_update(lambda _: s.set_overlay_option("plots", bool(self.plots.value)))
-        self.sky.on_update(lambda _: s.set_overlay_option("sky", bool(self.sky.value)))
-        for name in ("path", "track", "heights", "north", "grid", "air", "wind", "velocity", "thrust", "force", "axes"):
-            box = getattr(self, name)
-            box.on_update(lambda _, n=name, b=box: s.set_option(n, bool(b.value)))
-        self.scale.on_update(lambda _: s.set_option("display_scale", float(self.scale.value)))
-        self.export_button.on_click(s.on_export)
-        self.bridge.on_update(lambda _: s.on_command(str(self.bridge.value)))
-
     def show_runs(self, runs_text: str, n_runs: int) -> None:
         self.runs_info.content = runs_text
         self.remove_last.disabled = n_runs < 2

@@ -13,20 +13,17 @@ import threading
 import time
 import uuid
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
 
 from . import cameras, overlay
 from .envelope_view import EnvelopeView
-from .panels import Panels
+from .panels import OPTION_BOXES, Panels
 from .playback import SPEEDS, Playback
 from .runview import RunView, ViewOptions, WorldView
 from .scene import configure_client_camera, from_scene, overview_camera, to_scene
-
-if TYPE_CHECKING:
-    from .app import ViewerApp
+from .shared import Shared
 
 ROOT = "/tab"
 # s of wall time between time-slider updates while playing: every GUI update re-renders the control
@@ -36,7 +33,7 @@ PATH_PERIOD = 0.5  # s of wall time between redraws of a live run's path
 
 
 class Session:
-    def __init__(self, app: "ViewerApp", client: viser.ClientHandle) -> None:
+    def __init__(self, app: Shared, client: viser.ClientHandle) -> None:
         self.app = app
         self.client = client
         self.scene = client.scene
@@ -58,7 +55,9 @@ class Session:
         self.closed = False
         configure_client_camera(client)
         self.clock = self.scene.add_frame(overlay.CLOCK, show_axes=False)
-        self.panels = Panels(self)
+        self.panels = Panels(self.gui, self.options, live=app.live is not None, envelope_open=app.envelope is not None,
+                             export_default=app.source.with_suffix(".html") if app.source else Path("flight.html"))
+        self._wire_panels()
         self.envelope = EnvelopeView(app.server, self.scene, self.gui, ROOT, app.geom, self.panels.env_folder,
                                      np.zeros(3), self._on_envelope_toggle, app.on_envelope_upload, self._on_trim_point)
         self.world: WorldView | None = None
@@ -68,6 +67,28 @@ class Session:
         self.install_runs()
         if app.envelope is not None:
             self.set_envelope(app.envelope)
+
+    def _wire_panels(self) -> None:
+        p, app = self.panels, self.app
+        p.time_slider.on_update(self.on_slider)
+        p.play_button.on_click(lambda _: self.toggle_play())
+        p.speed.on_update(lambda _: self.set_speed(float(str(p.speed.value).lstrip("x"))))
+        p.loop.on_update(lambda _: setattr(self.playback, "loop", bool(p.loop.value)))
+        p.camera.on_update(lambda _: self.set_camera(str(p.camera.value)))
+        p.reset_view.on_click(lambda _: self.reset_camera())
+        p.live.on_update(lambda _: self.set_live_follow(bool(p.live.value)))
+        p.upload.on_upload(lambda e: app.on_upload(e, replace=True))
+        p.add_upload.on_upload(lambda e: app.on_upload(e, replace=False))
+        p.remove_last.on_click(lambda e: app.remove_last_run(e.client))
+        p.hud.on_update(lambda _: self.set_overlay_option("hud", bool(p.hud.value)))
+        p.plots.on_update(lambda _: self.set_overlay_option("plots", bool(p.plots.value)))
+        p.sky.on_update(lambda _: self.set_overlay_option("sky", bool(p.sky.value)))
+        for name in OPTION_BOXES:
+            box = getattr(p, name)
+            box.on_update(lambda _, n=name, b=box: self.set_option(n, bool(b.value)))
+        p.scale.on_update(lambda _: self.set_option("display_scale", float(p.scale.value)))
+        p.export_button.on_click(self.on_export)
+        p.bridge.on_update(lambda _: self.on_command(str(p.bridge.value)))
 
     # --- the runs ---------------------------------------------------------------------------
     @property

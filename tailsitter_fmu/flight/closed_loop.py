@@ -28,10 +28,9 @@ from ..variables import BY_NAME
 from .control import Controller, TrimTable
 from .controller_export import controller_data, profile
 from .masters import Loop, run_c, run_python
-from .metrics import compute_metrics
+from .metrics import ScenarioResult, compute_metrics
 from .plan import Plan
-from .runner import (REF_COLUMNS, RESULT_COLUMNS, RESULT_DTYPE, ScenarioResult, prepare, scenario_controller,
-                     start_parameters)
+from .runner import REF_COLUMNS, RESULT_COLUMNS, RESULT_DTYPE, prepare, scenario_controller, start_parameters
 from .settings import FlightError, Scenario
 
 CONTROLLER = "TailSitterController"

@@ -1,18 +1,30 @@
-"""The figures of a flown scenario (``compute_metrics``) and its printed summary."""
+"""A flown scenario: its result (``ScenarioResult``), its figures (``compute_metrics``) and its printed
+summary.  The runner (runner.py, closed_loop.py) makes the result; this module is below it."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..parameters import Params
+from .phases import CODES
 from .plan import Plan
 from .settings import Scenario
 
-if TYPE_CHECKING:
-    from .runner import ScenarioResult
+
+@dataclass
+class ScenarioResult:
+    scenario: Scenario
+    result: np.ndarray  # structured (RESULT_DTYPE): time, outputs, inputs, phase, ref_* setpoints
+    plan: Plan
+    metrics: dict[str, float]
+    params: Params
+
+    def summary(self) -> str:
+        return summarize(self)
 
 
 def longest_run(mask: np.ndarray, dt: float) -> float:
@@ -116,8 +128,6 @@ def mission_metrics(sc: Scenario, r: np.ndarray, pl: Plan, err: np.ndarray) -> d
     the planned touchdown point; lift-off; the largest tracking error in the air (take-off to touchdown)
     and in the cruise; the deepest penetration after touchdown and the tilt at the end (still standing?).
     NaN where there was no touchdown in the landing phase."""
-    from .phases import CODES
-
     t, T = r["time"], pl.phases
     nan = float("nan")
     landing = (t >= T["landing"] - 1e-9) & (r["ground_force"] > 0.0)

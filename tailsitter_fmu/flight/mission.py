@@ -30,101 +30,20 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .mission_timeline import (RATE_RAMP, TAKEOFF_RAMP, MissionSpec, back_climb, long_leg, mission_times,
+                               standing_offsets, standing_state, turn_duration)
 from .phases import CODES
+from .settings import Scenario
 
-if TYPE_CHECKING:
-    from .settings import MissionSpec, Scenario
-
-TAKEOFF_RAMP = 1.0  # s: 1-cosine onset of the take-off climb rate
-RATE_RAMP = 2.0  # s: 1-cosine changes of the climb and descent rates
+__all__ = ["MissionSpec", "MissionProfile", "back_climb", "long_leg", "mission_profile", "mission_times",
+           "runway_heading", "standing_offsets", "standing_state", "turn_duration"]
 
 
 def _ramp(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 - np.cos(np.pi * np.clip(x, 0.0, 1.0)))
-
-
-def turn_duration(s: MissionSpec) -> float:
-    """One 180 deg turn: the ramps plus the time at the full rate."""
-    return 180.0 / s.turn_rate_deg + s.turn_ramp
-
-
-def long_leg(s: MissionSpec) -> float:
-    """The leg between the turns (s at cruise speed) that brings the back-transition over the take-off."""
-    return 2.0 * s.leg_time + 0.5 * s.accel_time + 0.5 * s.decel_time
-
-
-def back_climb(s: MissionSpec) -> float:
-    """Height gained in the back-transition: the integral of back_climb_rate sin(pi x / back_climb_end),
-    x = (t - start) / decel_time, over the first back_climb_end of it."""
-    return 2.0 * s.back_climb_rate * s.decel_time * s.back_climb_end / math.pi
-
-
-def mission_times(s: MissionSpec, t0: float = 0.0) -> dict[str, float]:
-    """The start of every segment (s), and ``end``.  Raises ValueError naming the key when the heights
-    and rates leave no room for a segment."""
-    T: dict[str, float] = {}
-    t = t0 + s.ground_before
-    T["takeoff"] = t
-    hold = (s.takeoff_height - 0.5 * s.takeoff_rate * TAKEOFF_RAMP) / s.takeoff_rate
-    if hold < 0:
-        raise ValueError(f"takeoff_height = {s.takeoff_height:g} m is below the {0.5 * s.takeoff_rate * TAKEOFF_RAMP:g} "
-                         "m the take-off climbs while its rate builds up")
-    t += TAKEOFF_RAMP + hold
-    T["climb"] = t
-    gain = s.cruise_height - s.takeoff_height
-    ramps = RATE_RAMP * (s.takeoff_rate + s.climb_rate) / 2.0 + RATE_RAMP * s.climb_rate / 2.0
-    hold = (gain - ramps) / s.climb_rate
-    if hold < 0:
-        raise ValueError(f"cruise_height = {s.cruise_height:g} m leaves no room for the climb from takeoff_height = "
-                         f"{s.takeoff_height:g} m at climb_rate = {s.climb_rate:g} m/s (at least "
-                         f"{s.takeoff_height + ramps:.3g} m)")
-    t += 2 * RATE_RAMP + hold
-    T["hover_before"] = t
-    t += s.hover_before
-    T["transition"] = t
-    t += s.accel_time
-    T["cruise"] = t
-    T["turn1"] = t + s.leg_time
-    T["turn2"] = T["turn1"] + turn_duration(s) + long_leg(s)
-    t = T["turn2"] + turn_duration(s) + s.leg_time
-    T["back-transition"] = t
-    t += s.decel_time
-    T["hover_after"] = t
-    t += s.hover_after
-    T["descent"] = t
-    drop = s.cruise_height + back_climb(s) - s.approach_height
-    ramps = RATE_RAMP * s.descent_rate / 2.0 + RATE_RAMP * (s.descent_rate + s.landing_rate) / 2.0
-    hold = (drop - ramps) / s.descent_rate
-    if hold < 0:
-        raise ValueError(f"approach_height = {s.approach_height:g} m leaves no room for the descent from "
-                         f"{s.cruise_height + back_climb(s):.3g} m at descent_rate = {s.descent_rate:g} m/s")
-    t += 2 * RATE_RAMP + hold
-    T["landing"] = t
-    t += s.approach_height / s.landing_rate
-    T["touchdown"] = t
-    t += s.landing_hold
-    T["ground_after"] = t
-    T["end"] = t + s.ground_after
-    return T
-
-
-def standing_offsets(params: Mapping[str, float]) -> tuple[float, float]:
-    """(height of the centre of mass above the tail, static sinkage of the standing vehicle), m."""
-    h_cg = 0.75 * params["chord"] - params["ac_offset"]
-    sink = params["mass"] * params["g"] / (4.0 * params["ground_stiffness"])
-    return h_cg, sink
-
-
-def standing_state(sc: Scenario, params: Mapping[str, float]) -> dict[str, float]:
-    """The initial-state parameters of the mission: standing on the tail at rest, in equilibrium."""
-    h_cg, sink = standing_offsets(params)
-    return {"pos_n0": 0.0, "pos_e0": 0.0, "pos_d0": params["ground_d"] - h_cg + sink, "u0": 0.0, "v0": 0.0,
-            "w0": 0.0, "p0": 0.0, "q0": 0.0, "r0": 0.0, "roll0": 0.0, "pitch0": 0.5 * math.pi,
-            "yaw0": math.radians(sc.common.heading_deg)}
 
 
 @dataclass

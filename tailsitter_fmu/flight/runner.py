@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,7 @@ from ..parameters import Params
 from ..simulation import RECORD_DEFAULT, FMUError, Instance, Unpacked, unpack
 from ..variables import INITIAL_STATE_PARAMETERS
 from .control import OBSERVED, Controller, ControlDesignError, TrimTable, build_schedule
-from .metrics import compute_metrics, summarize
+from .metrics import ScenarioResult, compute_metrics
 from .phases import PHASE_COLUMN, REF_PREFIX
 from .plan import Plan, plan
 from .settings import PROGRESS_AFTER, FlightError, Scenario
@@ -50,18 +49,6 @@ def reference_euler(q: np.ndarray, heading: float) -> tuple[float, float, float]
     if math.hypot(r00, r10) < 1e-9:
         return 0.0, math.asin(sp), math.atan2(math.sin(heading), math.cos(heading))
     return math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), math.asin(sp), math.atan2(r10, r00)
-
-
-@dataclass
-class ScenarioResult:
-    scenario: Scenario
-    result: np.ndarray  # structured (RESULT_DTYPE): time, outputs, inputs, phase, ref_* setpoints
-    plan: Plan
-    metrics: dict[str, float]
-    params: Params
-
-    def summary(self) -> str:
-        return summarize(self)
 
 
 def _resolve_fmu(fmu: str | Path | Unpacked | None) -> tuple[Unpacked, bool]:

@@ -43,6 +43,7 @@ from typing import Any
 from ..parameters import ParameterError, with_overrides
 from ..variables import INITIAL_STATE_PARAMETERS
 from .heading import HeadingLaw, HeadingLawError
+from .mission_timeline import mission_times
 from .settings import (KINDS, MAX_CLIMB_RATE, MAX_DURATION, MAX_GUST, MAX_STEP, MAX_STEPS, MAX_TURBULENCE_SCALE,
                        MAX_WIND_20FT, SCENARIO_DIR, SPECS, Common, Gust, Scenario, ScenarioError, Turbulence, Wind,
                        number)
@@ -272,8 +273,6 @@ def _check_mission(src: str, s: Any) -> None:
         raise ScenarioError(f"{src}: [mission] back_climb_end = {s.back_climb_end:g} must be within (0, 1]")
     if not -180.0 <= s.vane_offset_deg <= 180.0:
         raise ScenarioError(f"{src}: [mission] vane_offset_deg = {s.vane_offset_deg:g} must be within -180 to 180 deg")
-    from .mission import mission_times
-
     try:
         mission_times(s)
     except ValueError as e:

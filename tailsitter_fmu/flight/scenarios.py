@@ -14,8 +14,8 @@ The work is split by job, and everything is re-exported here (``scenarios.run``,
   ``validate_settings``);
 * ``plan``: the references, the phases, the gust, the steady wind and the turbulence (``plan``, ``Plan``);
 * ``validation``: the checks against the vehicle (``validate``);
-* ``runner``: the controller design and the co-simulation loop (``run``, ``ScenarioResult``);
-* ``metrics``: the figures and the summary (``compute_metrics``, ``summarize``).
+* ``runner``: the controller design and the co-simulation loop (``run``);
+* ``metrics``: the result, its figures and its summary (``ScenarioResult``, ``compute_metrics``, ``summarize``).
 
 Every problem with a request (unknown table or key, misspelt kind, unknown parameter, NaN, negative
 duration, step <= 0, a cruise speed beyond the phi-trim envelope, an unreasonable gust) raises
@@ -24,9 +24,9 @@ duration, step <= 0, a cruise speed beyond the phi-trim envelope, an unreasonabl
 
 from __future__ import annotations
 
-from .metrics import compute_metrics, longest_run, saturation_time, summarize, terminal_speed
+from .metrics import ScenarioResult, compute_metrics, longest_run, saturation_time, summarize, terminal_speed
 from .plan import Plan, gust_profile, plan
-from .runner import ON_ROWS_PERIOD, REF_COLUMNS, RESULT_COLUMNS, RESULT_DTYPE, ScenarioResult, reference_euler, run
+from .runner import ON_ROWS_PERIOD, REF_COLUMNS, RESULT_COLUMNS, RESULT_DTYPE, reference_euler, run
 from .scenario_file import TABLES, builtin_names, from_dict, load, validate_settings, with_settings
 from .settings import (KINDS, MAX_BANK_DEG, MAX_CLIMB_RATE, MAX_DURATION, MAX_GUST, MAX_STEP, MAX_STEPS,
                        MAX_TAILWIND, SCENARIO_DIR, SPECS, Common, DeadstickSpec, FlightError, Gust, HoverSpec,

@@ -15,6 +15,7 @@ from typing import Any
 
 from ..parameters import Params, check, default_parameters, with_overrides
 from .heading import HeadingLaw
+from .mission_timeline import MissionSpec, mission_times, standing_state
 from .turbulence import KNOT, Dryden, intensity
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "builtin"
@@ -139,37 +140,6 @@ class DeadstickSpec:
     fall_time: float = 40.0  # s after the cut
 
 
-@dataclass(frozen=True)
-class MissionSpec:
-    """A whole flight from the ground and back (flight/mission.py): stand, take off vertically, climb,
-    transition, a racetrack circuit in cruise (two 180 deg turns) that brings the vehicle back over its
-    take-off point, back-transition (climbing), descend, land on the tail, stand.  Heights are of the
-    centre of mass above the ground plane (the parameter ground_d)."""
-
-    ground_before: float = 2.0  # s standing on the tail, motors off
-    takeoff_rate: float = 0.8  # m/s, vertical
-    takeoff_height: float = 3.0  # m: the take-off ends here, the climb starts
-    climb_rate: float = 1.0  # m/s, vertical (a vertical climb through the air beyond ~1.5 m/s is unstable)
-    cruise_height: float = 12.0  # m
-    hover_before: float = 2.0  # s of hover at cruise height before the transition
-    cruise_speed: float = 12.0  # m/s (ground speed along the circuit)
-    accel_time: float = 8.0  # s, 1-cosine speed ramp of the transition
-    leg_time: float = 3.0  # s straight before the first turn and after the second
-    turn_rate_deg: float = 15.0  # deg/s, both turns to the right
-    turn_ramp: float = 1.5  # s, 1-cosine ramp of the turn rate
-    decel_time: float = 10.0  # s, the back-transition
-    back_climb_rate: float = 3.0  # m/s, peak climb of the back-transition (0 to 5)
-    back_climb_end: float = 1.0  # the climb (a sine arch) ends at this fraction of decel_time (0 to 1]
-    hover_after: float = 3.0  # s of hover after the back-transition
-    descent_rate: float = 1.0  # m/s
-    approach_height: float = 3.0  # m: the descent ends here, the landing starts
-    landing_rate: float = 0.4  # m/s, the vertical speed asked at touchdown
-    landing_hold: float = 1.0  # s on the ground with the motors running, then they stop
-    ground_after: float = 2.0  # s standing, motors off
-    into_wind: bool = True  # transition and back-transition into the steady wind (else along heading_deg)
-    vane_offset_deg: float = 90.0  # heading in the take-off, descent and landing: a wing tip into the wind
-
-
 SPECS: dict[str, type] = {"hover": HoverSpec, "transition": TransitionSpec, "turn": TurnSpec,
                           "deadstick": DeadstickSpec, "mission": MissionSpec}
 
@@ -219,8 +189,6 @@ class Scenario:
         if self.kind == "turn":
             return s.straight_before + turn_time(s) + s.straight_after
         if self.kind == "mission":
-            from .mission import mission_times
-
             return mission_times(s, 0.0)["end"]
         return s.cut_time + s.fall_time
 
@@ -229,9 +197,7 @@ class Scenario:
         p = with_overrides(default_parameters(), self.overrides)
         p = with_overrides(p, extra or {})
         if self.kind == "mission":  # it starts standing on the ground: the initial state the FMU will get
-            from .mission import standing_state
-
-            p.update(standing_state(self, p))
+            p.update(standing_state(self.common.heading_deg, p))
         check(p)
         return p
 

@@ -11,14 +11,12 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .errors import Err, RunFailed, suggest
-
-if TYPE_CHECKING:
-    from .study import Task
+from .task import Task
 
 
 @dataclass(frozen=True)
@@ -132,7 +130,7 @@ class Kind:
     def validate(self, spec: Any, overrides: Mapping[str, float], err: Err) -> None:
         """Check the computation on the nominal vehicle; raise StudyError via ``err``."""
 
-    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
+    def evaluate(self, task: Task, fmu: Any, controller: Any = None) -> Outcome:
         """Run one task (``fmu``: an Unpacked FMU for kinds that need one, else None; ``controller``:
         the Unpacked controller FMU for kinds that need it)."""
         raise NotImplementedError
@@ -161,7 +159,7 @@ class TrimKind(Kind):
         except TrimInputError as e:
             raise err(str(e), "trim") from None
 
-    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
+    def evaluate(self, task: Task, fmu: Any, controller: Any = None) -> Outcome:
         from ..trim import theta_grid, trim
 
         spec, overrides = task.spec, task.overrides
@@ -239,7 +237,7 @@ class FmuKind(Kind):
         except RunFailed as e:
             raise err(f"{e} for the nominal vehicle", "fmu", "theta_deg") from None
 
-    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
+    def evaluate(self, task: Task, fmu: Any, controller: Any = None) -> Outcome:
         from ..simulation import RECORD_DEFAULT, simulate
 
         spec, overrides, keep = task.spec, task.overrides, task.keep_trajectory
@@ -416,7 +414,7 @@ class ScenarioKind(Kind):
     def needs_controller(self, spec: ScenarioSpec) -> bool:
         return bool(spec.controller_fmu)
 
-    def evaluate(self, task: "Task", fmu: Any, controller: Any = None) -> Outcome:
+    def evaluate(self, task: Task, fmu: Any, controller: Any = None) -> Outcome:
         from ..flight import scenarios
 
         spec, keep = task.spec, task.keep_trajectory

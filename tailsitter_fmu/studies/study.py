@@ -53,6 +53,7 @@ from ..parameters import ParameterError, check, default_parameters, with_overrid
 from ..variables import BY_NAME, PARAMETERS
 from .errors import Err, Lines, RunFailed, StudyError, suggest
 from .kinds import KINDS, FmuSpec, Kind, Outcome, ScenarioSpec, TrimSpec
+from .task import Task
 
 FORMAT_VERSION = 1
 DISTRIBUTIONS = ("normal", "uniform", "lognormal")
@@ -179,20 +180,6 @@ class Run:
     id: str
     values: dict[str, float]  # varied name -> value (absolute)
     sample: int | None = None  # random draw number, None for a pure grid
-
-
-@dataclass(frozen=True)
-class Task:
-    """Everything a worker needs for one run (small: no FMU bytes, no study file)."""
-
-    id: str
-    index: int
-    kind: str
-    spec: Any  # the computation with this run's settings applied
-    overrides: dict[str, float]  # parameter overrides of this run (fixed [parameters] + varied values)
-    nominal: dict[str, float]  # the fixed [parameters] alone (the nominal vehicle)
-    figures: tuple[str, ...]
-    keep_trajectory: bool = False
 
 
 # --- the study -------------------------------------------------------------------------------------
