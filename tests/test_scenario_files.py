@@ -181,3 +181,29 @@ def test_docs_example_is_a_valid_scenario(tmp_path: Path) -> None:
         p = tmp_path / f"example{i}.toml"
         p.write_text(b)
         scenarios.validate(scenarios.load(p))
+
+
+def test_simulate_help_lists_every_builtin_scenario(capsys: pytest.CaptureFixture[str]) -> None:
+    """`simulate --help` names the built-in scenarios from the built-in files themselves (mission was
+    missing from a hand-kept list), and every name it lists loads."""
+    files = sorted(p.stem for p in scenarios.SCENARIO_DIR.glob("*.toml"))
+    assert sorted(scenarios.builtin_names()) == files and "mission" in files
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--help"])
+    assert e.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    listed = re.search(r"SCENARIO (\S+(?: \| \S+)+)", text)
+    assert listed, text
+    names = listed.group(1).split(" | ")
+    assert names[-1] == "path/to/file.toml" and names[:-1] == list(scenarios.builtin_names()), names
+    for n in names[:-1]:
+        assert scenarios.load(n).kind in scenarios.KINDS
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "mission" in capsys.readouterr().out
+
+
+def test_an_unknown_scenario_name_lists_the_builtin_ones() -> None:
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'misson' \(did you mean 'mission'\?\).*"
+                                            r"hover, transition, turn, deadstick, mission"):
+        scenarios.load("misson")

@@ -1,7 +1,7 @@
 """``python -m tailsitter_fmu simulate SCENARIO``: fly a closed-loop scenario through the FMU to CSV.
 
-SCENARIO is a built-in name (hover, transition, turn, deadstick) or a scenario .toml file
-(format: docs/control.md).  Everything is validated before any simulation runs; bad input prints
+SCENARIO is a built-in name (the files of tailsitter_fmu/flight/builtin/, listed under the argument
+below) or a scenario .toml file (format: docs/control.md).  Everything is validated before any simulation runs; bad input prints
 ``error: ...``, exits 2 and writes nothing.  ``--live`` shows the flight in the web viewer while
 it is simulated (in real time, or as fast as it is computed with ``--live-rate compute``), then
 keeps serving it until Ctrl-C.
@@ -20,9 +20,12 @@ from ..parameters import ParameterError, load_parameter_file, parse_assignments
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("simulate", help="fly a closed-loop scenario (hover, transition, turn, deadstick, "
-                              "or a .toml file) through the FMU to CSV", description=__doc__)
-    p.add_argument("scenario", metavar="SCENARIO", help="hover | transition | turn | deadstick | path/to/file.toml")
+    from ..flight.scenario_file import builtin_names
+
+    names = builtin_names()
+    p = subparsers.add_parser("simulate", help=f"fly a closed-loop scenario ({', '.join(names)}, or a .toml file) "
+                              "through the FMU to CSV", description=__doc__)
+    p.add_argument("scenario", metavar="SCENARIO", help=" | ".join(names) + " | path/to/file.toml")
     p.add_argument("--out", required=True, help="result CSV (FMPy layout: time, every output and input)")
     p.add_argument("--params", metavar="FILE", help="parameter file (.toml or .json), over the scenario's [parameters]")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter (repeatable)")

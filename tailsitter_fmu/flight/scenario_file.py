@@ -300,11 +300,12 @@ def load(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name, or a scenario TOML file by path."""
     text_name = str(name_or_path)
     path = Path(text_name)
-    if text_name in KINDS and not path.exists():
+    names = builtin_names()
+    if text_name in names and not path.exists():
         path = SCENARIO_DIR / f"{text_name}.toml"
     elif not path.suffix and not path.exists():
-        raise ScenarioError(f"unknown scenario {text_name!r}{_suggest(text_name, list(KINDS))}: a built-in name "
-                            f"({', '.join(KINDS)}) or a path to a .toml file")
+        raise ScenarioError(f"unknown scenario {text_name!r}{_suggest(text_name, list(names))}: a built-in name "
+                            f"({', '.join(names)}) or a path to a .toml file")
     try:
         raw = path.read_bytes()
     except OSError as e:
@@ -317,4 +318,7 @@ def load(name_or_path: str | Path) -> Scenario:
 
 
 def builtin_names() -> tuple[str, ...]:
-    return KINDS
+    """The built-in scenarios: the TOML files of flight/builtin/ (one per kind, in the order of KINDS;
+    any other file after them, by name)."""
+    stems = [p.stem for p in SCENARIO_DIR.glob("*.toml")]
+    return tuple(sorted(stems, key=lambda s: (KINDS.index(s) if s in KINDS else len(KINDS), s)))
