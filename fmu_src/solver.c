@@ -16,7 +16,13 @@ static const double B1 = 35.0 / 384, B3 = 500.0 / 1113, B4 = 125.0 / 192, B5 = -
 static const double E1 = 71.0 / 57600, E3 = -71.0 / 16695, E4 = 71.0 / 1920, E5 = -17253.0 / 339200,
                     E6 = 22.0 / 525, E7 = -1.0 / 40;
 
-#define MAX_STEPS 1000000UL
+/* The absolute tolerance of the end clipping: a step within it of the end lands on the end. */
+static double end_slack(double t1) { return 1e-12 * fmax(1.0, fabs(t1)); }
+
+double solver_min_steps(double t0, double t1, double hmax) {
+    const double n = ceil((t1 - t0 - end_slack(t1)) / hmax);
+    return n < 1.0 ? 1.0 : n;
+}
 
 static int all_finite(const double *y, int n) {
     for (int i = 0; i < n; i++)
@@ -30,6 +36,8 @@ int dopri5_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], int n, dou
     double *y = x, *yn = w->y_new, *ys = w->y_stage;
     double t = t0;
     double h = w->h_next;
+    /* every step is at most hmax: a span that needs more than the budget is refused before any work */
+    if (!(solver_min_steps(t0, t1, hmax) <= (double)SOLVER_MAX_STEPS)) return SOLVER_TOO_MANY_STEPS;
     for (int i = n; i < NX; i++) ys[i] = yn[i] = y[i];   /* the states not integrated, as they are */
     if (!(h > 0.0) || h > hmax) h = hmax;
     f(ctx, y, k[0]);
@@ -37,12 +45,12 @@ int dopri5_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], int n, dou
     unsigned long steps = 0;
     int last_rejected = 0;
     while (t < t1) {
-        if (++steps > MAX_STEPS) return SOLVER_TOO_MANY_STEPS;
+        if (++steps > SOLVER_MAX_STEPS) return SOLVER_TOO_MANY_STEPS;
         int last = 0;
         double rem = t1 - t;
         double h_prop = h;   /* the controller's proposal before clipping to the interval end */
         /* Clip to the end, also when the step would leave a round-off sliver (absolute tolerance). */
-        if (h >= rem - 1e-12 * fmax(1.0, fabs(t1))) { h = rem; last = 1; }
+        if (h >= rem - end_slack(t1)) { h = rem; last = 1; }
         if (!last && h < 1e-14 * fmax(1.0, fabs(t))) return SOLVER_STEP_UNDERFLOW;
         for (int i = 0; i < n; i++) ys[i] = y[i] + h * A21 * k[0][i];
         f(ctx, ys, k[1]);
@@ -110,7 +118,7 @@ int rk4_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], int n, double
     double span = t1 - t0;
     double nd = ceil(span / hmax * (1.0 - 1e-12));
     if (nd < 1.0) nd = 1.0;
-    if (nd > (double)MAX_STEPS) return SOLVER_TOO_MANY_STEPS;
+    if (!(nd <= (double)SOLVER_MAX_STEPS)) return SOLVER_TOO_MANY_STEPS;
     unsigned long ns = (unsigned long)nd;
     double h = span / (double)ns;
     double (*k)[NX] = w->k;

@@ -19,6 +19,14 @@ typedef struct {
 
 enum { SOLVER_OK = 0, SOLVER_STEP_UNDERFLOW = 1, SOLVER_NOT_FINITE = 2, SOLVER_TOO_MANY_STEPS = 3 };
 
+/* The internal-step budget of one call of an integrator (one communication step). */
+#define SOLVER_MAX_STEPS 1000000UL
+
+/* The fewest steps of at most hmax that cover [t0, t1] as the integrators step (the last step may be
+ * longer by the end-clipping tolerance).  A call with more than SOLVER_MAX_STEPS of them is refused at
+ * once (SOLVER_TOO_MANY_STEPS) instead of after the budget is spent. */
+double solver_min_steps(double t0, double t1, double hmax);
+
 /* Integrates the first n of the NX states of x from t0 to t1 (t1 > t0) in place; the others are left
  * untouched and out of the error norm (f still writes all NX derivatives).  On failure x is
  * unspecified: callers keep a copy.  rtol and atol scale the error as
@@ -27,7 +35,7 @@ enum { SOLVER_OK = 0, SOLVER_STEP_UNDERFLOW = 1, SOLVER_NOT_FINITE = 2, SOLVER_T
 int dopri5_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], int n, double t0, double t1, double rtol,
                      double atol, double hmax);
 
-/* ceil((t1 - t0) / hmax) equal RK4 steps of the first n states. */
+/* ceil((t1 - t0) / hmax) equal RK4 steps of the first n states (more than SOLVER_MAX_STEPS: refused). */
 int rk4_integrate(SolverWork *w, RhsFn f, void *ctx, double x[NX], int n, double t0, double t1, double hmax);
 
 #endif

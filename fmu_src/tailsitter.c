@@ -74,16 +74,28 @@ static int ts_step(FmuInstance *c, double t0, double t1, char *why, size_t len) 
     const double h_next_backup = w->h_next;
     int rc;
     const int n = model_active_states(&c->model.mc);   /* the paper's 13, or with the actuator lags 17 */
-    if (c->integer[VR_solver - INTEGER_VR_BASE] == 1) {
-        rc = rk4_integrate(w, rhs_cb, &ctx, c->x, n, t0, t1, c->real[VR_fixed_step]);
+    const int rk4 = c->integer[VR_solver - INTEGER_VR_BASE] == 1;
+    const double hmax = rk4 ? c->real[VR_fixed_step] : c->real[VR_max_step];
+    if (rk4) {
+        rc = rk4_integrate(w, rhs_cb, &ctx, c->x, n, t0, t1, hmax);
     } else {
         const double tol = c->tolerance_defined ? c->tolerance : c->real[VR_default_tolerance];
-        rc = dopri5_integrate(w, rhs_cb, &ctx, c->x, n, t0, t1, tol, tol, c->real[VR_max_step]);
+        rc = dopri5_integrate(w, rhs_cb, &ctx, c->x, n, t0, t1, tol, tol, hmax);
     }
     if (rc != SOLVER_OK) {
         static const char *const reason[] = {"ok", "step size underflow", "non-finite state", "too many internal steps"};
         w->h_next = h_next_backup;
-        snprintf(why, len, "%s", reason[rc]);
+        const double need = solver_min_steps(t0, t1, hmax);
+        if (rc == SOLVER_TOO_MANY_STEPS && isfinite(need) && need > (double)SOLVER_MAX_STEPS)   /* refused at once */
+            snprintf(why, len, "%s: at least %.3g steps of %s = %g s, beyond the budget of %lu per communication "
+                     "step", reason[rc], need, rk4 ? "fixed_step" : "max_step", hmax, SOLVER_MAX_STEPS);
+        else if (rc == SOLVER_TOO_MANY_STEPS && need > (double)SOLVER_MAX_STEPS)
+            snprintf(why, len, "%s: steps of %s = %g s, far beyond the budget of %lu per communication step",
+                     reason[rc], rk4 ? "fixed_step" : "max_step", hmax, SOLVER_MAX_STEPS);
+        else if (rc == SOLVER_TOO_MANY_STEPS)
+            snprintf(why, len, "%s: the budget of %lu per communication step was spent", reason[rc], SOLVER_MAX_STEPS);
+        else
+            snprintf(why, len, "%s", reason[rc]);
         return 1;
     }
     return 0;

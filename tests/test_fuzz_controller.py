@@ -8,7 +8,8 @@ small reference model of the state machine:
 * the statuses are the ones the model predicts (a step after absurd but finite inputs may fail:
   the law refuses to produce a non-finite command, and keeps its state);
 * every fmi2Error comes with a log line; a refused data file is named in it;
-* outputs read back finite whenever the call succeeds; nothing crashes.
+* outputs read back finite whenever the call succeeds; nothing crashes;
+* no single call takes longer than test_fuzz_fmi.SLOWEST_CALL_BOUND (its slowest call is printed).
 
 The test runs this file as a script in a subprocess (a crash would kill pytest); 250 derandomized
 examples in CI, ``FUZZ_EXAMPLES=n`` for more; ``python tests/test_fuzz_controller.py --fmu X.fmu``.
@@ -33,6 +34,8 @@ OK, WARNING, ERROR = 0, 1, 3
 
 def run_fuzz(fmu: Path, examples: int, seed: int | None) -> int:
     sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_fuzz_fmi import SlowestCall   # the timing of every call, as for the plant
     from hypothesis import HealthCheck, given, settings, strategies as st
     from fmpy import read_model_description
 
@@ -59,10 +62,11 @@ def run_fuzz(fmu: Path, examples: int, seed: int | None) -> int:
            "fmi2GetDirectionalDerivative": (c_int, [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_uint), c_size_t,
                                                     POINTER(c_double), POINTER(c_double)])}
     F = {}
+    slowest = SlowestCall()
     for name, (res, args) in sig.items():
         f = getattr(lib, name)
         f.restype, f.argtypes = res, args
-        F[name[4:]] = f
+        F[name[4:]] = slowest.wrap(name, f)
     reals = {v.valueReference: v.causality for v in md.modelVariables if v.type == "Real"}
     inputs = [vr for vr, c in reals.items() if c == "input"]
     outputs = [vr for vr, c in reals.items() if c == "output"]
@@ -90,7 +94,7 @@ def run_fuzz(fmu: Path, examples: int, seed: int | None) -> int:
         st.tuples(st.just("set_real"), st.integers(0, max(reals) + 3), values),
         st.tuples(st.just("set_profile"), st.integers(-3, 7)),
         st.tuples(st.just("enter")), st.tuples(st.just("exit")), st.tuples(st.just("setup")),
-        st.tuples(st.just("step"), st.sampled_from([0.01, 0.02, 0.001, 0.0, -0.01, math.nan, 1e6]),
+        st.tuples(st.just("step"), st.sampled_from([0.01, 0.02, 0.001, 0.0, -0.01, math.nan, 1e6, 1e9, 1e308]),
                   st.booleans()),
         st.tuples(st.just("get")), st.tuples(st.just("state"), st.integers(0, 3)),
         st.tuples(st.just("reset")), st.tuples(st.just("terminate")), st.tuples(st.just("derivative")))
@@ -210,6 +214,7 @@ def run_fuzz(fmu: Path, examples: int, seed: int | None) -> int:
 
     check()
     print(f"{counter['n']} examples, {len(log)} log lines: clean")
+    print(f"fuzz: slowest call {slowest.seconds:.6f} s: {slowest.what}")
     return 0
 
 
@@ -220,6 +225,10 @@ def test_fuzz_the_controller_api(fmu_path: Path) -> None:
                           text=True, timeout=900, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
     assert "clean" in proc.stdout
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_fuzz_fmi import assert_slowest_call_within_bound   # the same bound as the plant's calls
+
+    assert_slowest_call_within_bound(proc.stdout)
 
 
 if __name__ == "__main__":

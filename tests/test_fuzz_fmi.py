@@ -14,6 +14,9 @@ rejected call leaves the state unchanged):
   time) follows the model, a failed step leaves it unchanged;
 * outputs (and ME derivatives) are finite whenever the instance is initialised, unless a finite but
   absurd value (|v| > 1e100 in a wind input, an initial state or a vehicle parameter) was accepted;
+* a step that needs more internal steps than the budget (STEP_BUDGET of at most max_step or
+  fixed_step) is refused, and no single call takes longer than SLOWEST_CALL_BOUND (the slowest call
+  is printed and checked);
 * nothing crashes.
 
 Calls after fmi2FreeInstance on the same pointer are undefined for any FMU and are never made: "after
@@ -37,6 +40,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 import zipfile
 from collections import Counter
 from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
@@ -67,6 +71,19 @@ INITIAL_STATE = {"pos_n0", "pos_e0", "pos_d0", "u0", "v0", "w0", "p0", "q0", "r0
 KNOWN_DEVIATIONS: set[str] = set()   # all fixed: see the regression tests at the end of this file
 WIND_LIMIT = 1000.0                   # fmi2SetReal refuses |wind_*| beyond it (fmu_src/model.h)
 WIND = {"wind_n", "wind_e", "wind_d"}
+# The internal-step budget of one communication step (fmu_src/solver.h, SOLVER_MAX_STEPS): a step
+# that needs more steps of at most max_step (adaptive) or fixed_step (RK4) is refused at once.
+STEP_BUDGET = 1_000_000
+# No single FMI call may take longer than this, on any input the fuzzer sends (wall time of the C
+# call; loose enough for a loaded 2-core machine: the slowest legitimate call here is a 3 s step at
+# 1 ms RK4, about 10 ms; a 1e9 s step used to run 1e6 internal steps, 2-9 s, before refusing).
+SLOWEST_CALL_BOUND = 0.5  # s
+
+
+def min_steps(t0: float, t1: float, hmax: float) -> float:
+    """The fewest integrator steps of at most hmax over [t0, t1] (fmu_src/solver.c solver_min_steps)."""
+    n = (t1 - t0 - 1e-12 * max(1.0, abs(t1))) / hmax
+    return max(1.0, math.ceil(n)) if math.isfinite(n) else math.inf
 
 
 # ---- the C API through ctypes ---------------------------------------------------------------------
@@ -181,16 +198,36 @@ def load_model(directory: Path) -> Model:
                  states=states, derivatives=ders, n_real_max=max(v.valueReference for v in reals))
 
 
+class SlowestCall:
+    """The longest single FMI call of a run (wall time of the C function alone) and its arguments."""
+
+    def __init__(self) -> None:
+        self.seconds, self.what = 0.0, "none"
+
+    def wrap(self, name: str, f):  # type: ignore[no-untyped-def]
+        def timed(*args):  # type: ignore[no-untyped-def]
+            t0 = time.perf_counter()
+            try:
+                return f(*args)
+            finally:
+                dt = time.perf_counter() - t0
+                if dt > self.seconds:
+                    shown = ", ".join(repr(a) if isinstance(a, (int, float)) else "." for a in args)
+                    self.seconds, self.what = dt, f"{name}({shown})"
+        return timed
+
+
 class Api:
-    def __init__(self, model: Model):
+    def __init__(self, model: Model, slowest: SlowestCall | None = None):
         self.lib = ctypes.CDLL(str(model.so))
+        self.slowest = slowest or SlowestCall()
         sigs = dict(SIGNATURES)
         if model.has_me:
             sigs.update(ME_SIGNATURES)
         for name, (res, args) in sigs.items():
             f = getattr(self.lib, name)
             f.restype, f.argtypes = res, args
-            setattr(self, name[4:], f)
+            setattr(self, name[4:], self.slowest.wrap(name, f))
 
 
 # ---- the reference model ----------------------------------------------------------------------------
@@ -504,8 +541,6 @@ class Harness:
         t0 = (ref.time if ref else 0.0) + t_offset
         if mode == "nan_t":
             t0 = NAN
-        if ref is not None and ref.state == "step" and ref.solver == 0 and math.isfinite(h) and h > 5.0:
-            h = 5.0  # keep the adaptive solver's work bounded (1e6 internal steps take seconds)
         exp = self.gate({"step"})
         maybe_fails = False
         if exp is None:
@@ -515,8 +550,8 @@ class Harness:
                 exp = {ERROR}
             else:
                 named = {self.model.name[v]: x for v, x in ref.real.items()}
-                fs = named["fixed_step"]
-                too_many = ref.solver == 1 and h / fs > 1e6
+                hmax = named["fixed_step"] if ref.solver == 1 else named["max_step"]
+                too_many = min_steps(t0, t0 + h, hmax) > STEP_BUDGET   # refused at once, before any work
                 tiny = ref.solver == 0 and h < 1e-13 * max(1.0, abs(t0))
                 maybe_fails = absurd(self.model, ref) or exit_expectation(self.model, ref) != {OK}
                 exp = {ERROR} if too_many else ({OK, ERROR} if (maybe_fails or tiny) else {OK})
@@ -756,7 +791,7 @@ def strategies(model: Model):
     null_set = st.tuples(set_inputs, st.sampled_from(["vr", "value"])).map(
         lambda t: ("set_real", tuple(v for v, _ in t[0]), tuple(x for _, x in t[0]), t[1] == "vr", t[1] == "value"))
     h = st.one_of(st.sampled_from([0.01, 0.05, 0.1, 0.001]), st.floats(1e-4, 1.0),
-                  st.sampled_from([0.0, -0.01, NAN, INF, -INF, 1e308, 1e-300, 3.0]))
+                  st.sampled_from([0.0, -0.01, NAN, INF, -INF, 1e308, 1e9, 1e6, 1e-300, 3.0]))
     step = st.tuples(st.just("step"), st.sampled_from([0.0] * 8 + [1e-12, 0.5, -0.01, 1e-6]), h,
                      st.sampled_from(["ok"] * 9 + ["nan_t"]))
     cats = st.one_of(st.none(), st.lists(st.sampled_from(["logStatusWarning", "logStatusError", "logCalls",
@@ -826,7 +861,8 @@ def inner(args: argparse.Namespace) -> int:
     else:
         directory = Path(args.dir)
     model = load_model(directory)
-    api = Api(model)
+    slowest = SlowestCall()
+    api = Api(model, slowest)
     stats: Counter = Counter()
     last = Path(args.last_example) if args.last_example else work / "fuzz_last_example.txt"
     examples = [0]
@@ -860,6 +896,7 @@ def inner(args: argparse.Namespace) -> int:
         print("fuzz: statuses", dict(by_status))
         print("fuzz: functions", len({k.split(":")[0] for k in stats if ":" in k}))
         print("fuzz: actions by state", {k[6:]: v for k, v in stats.items() if k.startswith("state=")})
+        print(f"fuzz: slowest call {slowest.seconds:.6f} s: {slowest.what}")
     return 0
 
 
@@ -899,6 +936,16 @@ def test_fuzz_fmi_api_in_a_subprocess(unpacked, tmp_path) -> None:
                              f"({'crash: signal ' + str(-proc.returncode) if proc.returncode < 0 else 'violation'})\n"
                              f"last example:\n{example}\nstdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-8000:]}")
     assert "examples" in proc.stdout
+    assert_slowest_call_within_bound(proc.stdout)
+
+
+def assert_slowest_call_within_bound(stdout: str) -> None:
+    import re
+
+    m = re.search(r"slowest call ([0-9.]+) s: (.*)", stdout)
+    assert m, "the fuzz run did not report its slowest call"
+    assert float(m.group(1)) < SLOWEST_CALL_BOUND, (f"an FMI call took {float(m.group(1)):.3f} s (bound "
+                                                     f"{SLOWEST_CALL_BOUND} s): {m.group(2)}")
 
 
 # ---- regression tests of the deviations the fuzzer found (fixed in fmu_src) -------------------------
@@ -965,3 +1012,62 @@ def test_absurd_wind_is_refused_and_non_finite_outputs_are_never_returned(unpack
             inst.get(["F_x"])
     finally:
         inst.close()
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("solver, hmax_name, hmax", [(0, "max_step", 0.02), (1, "fixed_step", 1e-3)])
+def test_a_step_beyond_the_internal_step_budget_is_refused_at_once(fmi: int, solver: int, hmax_name: str,
+                                                                   hmax: float, fmu_path, fmu3_path,
+                                                                   tmp_path) -> None:
+    """Was: fmi2DoStep(t, 1e9) ran the adaptive solver's 1e6 internal steps (2-9 s) before refusing.
+    A step that needs more than STEP_BUDGET steps of at most max_step / fixed_step is refused at once,
+    in FMI 2.0 and 3.0, with the same "too many internal steps" message (naming the budget); the
+    instance keeps its time and state and steps on."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    path = fmu_path if fmi == 2 else fmu3_path
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    log: list[str] = []
+    if fmi == 2:
+        from tailsitter_fmu.simulation import make_callbacks
+
+        raw: list = []
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), str(tmp_path / "u")),
+                      modelIdentifier="TailSitter", instanceName="big")
+        s.instantiate(callbacks=make_callbacks(raw))
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setInteger([vr["solver"]], [solver])
+        s.exitInitializationMode()
+        messages = lambda: [m for _, _, m in raw]  # noqa: E731
+        get_pos = lambda: s.getReal([vr["pos_d"], vr["pitch"]])  # noqa: E731
+    else:
+        s = FMU3Slave(guid=md.instantiationToken, unzipDirectory=extract(str(path), str(tmp_path / "u")),
+                      modelIdentifier="TailSitter", instanceName="big")
+        s.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
+        s.enterInitializationMode(startTime=0.0)
+        s.setInt32([vr["solver"]], [solver])
+        s.exitInitializationMode()
+        messages = lambda: log  # noqa: E731
+        get_pos = lambda: s.getFloat64([vr["pos_d"], vr["pitch"]])  # noqa: E731
+    try:
+        s.doStep(0.0, 0.01)
+        before = list(get_pos())
+        for h in (1e9, 1e308, STEP_BUDGET * hmax * 1.01):
+            t0 = time.perf_counter()
+            with pytest.raises(Exception, match="status 3"):
+                s.doStep(0.01, h)
+            took = time.perf_counter() - t0
+            assert took < SLOWEST_CALL_BOUND, f"doStep(0.01, {h:g}) took {took:.3f} s before refusing"
+            msg = messages()[-1]
+            assert "too many internal steps" in msg and f"{hmax_name} = {hmax:g} s" in msg, msg
+            assert f"budget of {STEP_BUDGET}" in msg, msg
+            assert list(get_pos()) == before   # the state is left at the start of the step
+        s.doStep(0.01, 0.01)   # and the instance steps on from there
+        assert all(math.isfinite(x) for x in get_pos())
+    finally:
+        s.terminate()
+        s.freeInstance()
