@@ -6,7 +6,8 @@
 #      this checkout installed in editable mode (console scripts tailsitter-fmu, tailsitter-viewer);
 #      a stamp of requirements.txt and pyproject.toml makes a re-run with nothing changed a no-op;
 #   3. Debian packages the tests use (chromium for the browser tests, valgrind, the cross toolchains
-#      and wine/qemu for the every-platform build and its tests), unless SKIP_APT=1;
+#      and wine/qemu for the every-platform build and its tests), unless SKIP_APT=1; beside another
+#      apt-get or dpkg it waits for their locks, up to APT_LOCK_WAIT s (default 600; scripts/apt.sh);
 #   4. the Rust FMI importer fmi-sim for the importer tests, when cargo exists (and not with SKIP_APT=1).
 # Scripts then run .venv/bin/python. Idempotent.
 set -euo pipefail
@@ -15,12 +16,8 @@ VENV="${VENV:-.venv}"
 
 say() { echo "setup: $*" >&2; }
 die() { say "$*"; exit 1; }
-as_root() { if [ "$(id -u)" = 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo "$@"; else return 1; fi; }
-apt_install() {  # apt_install PKG...: Debian packages, when allowed and possible
-  [ "${SKIP_APT:-0}" != 1 ] && command -v apt-get >/dev/null || return 1
-  export DEBIAN_FRONTEND=noninteractive
-  as_root apt-get update -qq && as_root apt-get install -y -qq --no-install-recommends "$@" >/dev/null
-}
+# as_root, apt_install: apt-get that waits for another package manager's locks (APT_LOCK_WAIT s)
+source scripts/apt.sh
 
 command -v gcc >/dev/null || die "gcc is required to build the FMU (Debian: apt-get install gcc)"
 
