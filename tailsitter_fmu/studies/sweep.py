@@ -12,7 +12,8 @@ Results directory::
                    from it (finished runs are not redone; a torn last line is dropped)
     results.csv    every run of the plan: id, varied values, figures, status, error (atomic)
     results.parquet  the same, if pyarrow is importable
-    summary.png    histograms (random studies), heat maps (2-D grids), lines (1-D grids)
+    summary.png    the success rate with its interval; Monte Carlo: rate and figures against each
+                   varied quantity; heat maps (2-D grids), lines (1-D grids)
     runs/<id>.csv  with keep_trajectories (fmu and scenario kinds): each run's trajectory in FMPy's
                    CSV layout, for ``python -m viewer``
 """
@@ -672,6 +673,9 @@ def summary_text(res: SweepResult, max_failures: int = 5) -> str:
     lines = [f"study {s.name} ({s.kind}): {len(res.records)} runs: {res.n_ok} ok, {res.n_failed} failed"
              + (f", {res.n_pending} pending" if res.n_pending else "")
              + f" ({res.executed} run now, {res.reused} from the journal) in {res.elapsed:.1f} s"]
+    from .rates import success_rate
+
+    lines.append("  " + success_rate(res.records, s.figures).text())
     ok = [r for r in res.records if r.status == "ok"]
     for f in s.figures:
         v = [r.figures[f] for r in ok if r.figures.get(f) is not None]
