@@ -19,6 +19,7 @@ import pytest
 import viser
 
 from viewer.app import ViewerApp
+from viewer.attitude import AIR_DATA_MIN_SPEED
 from viewer.browser import (CANVAS, BrowserMissing, browser_page, canvas_has_pixels, chromium_path, colour_pixels,
                             element_image, png_array, wait_live)
 from viewer.cameras import heading_angle_of
@@ -216,15 +217,15 @@ def test_signal_picker_plots_any_column_with_its_unit(live: tuple[ViewerApp, Any
 
 def test_setpoint_against_actual_is_one_click(live: tuple[ViewerApp, Any, Path]) -> None:
     _, page, _ = live
-    i = next(k for k, c in enumerate(page.evaluate("() => window.__tsv.dock.cards.map(c => c.signals)")) if "roll" in c)
+    i = next(k for k, c in enumerate(page.evaluate("() => window.__tsv.dock.cards.map(c => c.signals)")) if "roll_zxy" in c)
     card = page.locator(".tsv-card").nth(i)
-    card.locator(".tsv-chip", has_text="roll").locator(".tsv-addref").click()
-    wait_for(lambda: "ref_roll" in card.locator(".tsv-card-head").inner_text(), what="the setpoint chip")
-    assert card.locator(".tsv-chip.ref", has_text="ref_roll").count() == 1  # drawn dashed in roll's colour
+    card.locator(".tsv-chip", has_text="roll_zxy").locator(".tsv-addref").click()
+    wait_for(lambda: "ref_roll_zxy" in card.locator(".tsv-card-head").inner_text(), what="the setpoint chip")
+    assert card.locator(".tsv-chip.ref", has_text="ref_roll_zxy").count() == 1  # drawn dashed in roll's colour
     sigs = page.evaluate(f"() => window.__tsv.dock.cards[{i}].signals")
-    assert sigs.index("ref_roll") > sigs.index("roll")
+    assert sigs.index("ref_roll_zxy") > sigs.index("roll_zxy")
     page.evaluate(f"() => {{ const d = window.__tsv.dock, c = d.cards[{i}];"
-                  " c.signals = c.signals.filter(n => n !== 'ref_roll'); d.fillCard(c); d.save(); }")
+                  " c.signals = c.signals.filter(n => n !== 'ref_roll_zxy'); d.fillCard(c); d.save(); }")
 
 
 def test_hud_shows_the_values_of_the_current_sample(live: tuple[ViewerApp, Any, Path], artifacts_dir: Path) -> None:
@@ -246,8 +247,13 @@ def test_hud_shows_the_values_of_the_current_sample(live: tuple[ViewerApp, Any, 
         assert hud("ref_airspeed") == f"ref {tr['ref_airspeed'][i]:.1f}"  # setpoints beside the values
         assert hud("ref_height") == f"ref {app.ground_d - tr['ref_pos_d'][i]:.1f}"
         assert float(hud("elev").split()[1].rstrip("\u00b0")) == pytest.approx(tr["pitch"][i] * DEG, abs=0.051)
-        assert float(hud("alpha").split()[1].rstrip("\u00b0")) == pytest.approx(tr["alpha"][i] * DEG, abs=0.051)
-        assert float(hud("beta").split()[1].rstrip("\u00b0")) == pytest.approx(tr["beta"][i] * DEG, abs=0.051)
+        # alpha and beta are shown above 1 m/s of air (alpha: in the plane of symmetry), "n/a" below
+        v = float(tr["airspeed"][i])
+        for key, shown in (("alpha", v * math.cos(tr["beta"][i]) > AIR_DATA_MIN_SPEED), ("beta", v > AIR_DATA_MIN_SPEED)):
+            got = hud(key).split()[1].rstrip("\u00b0")
+            assert (got == "n/a") if not shown else float(got) == pytest.approx(tr[key][i] * DEG, abs=0.051), (key, got, v)
+            if frame == "WING":
+                assert shown, "the turn flies at 14 m/s: its air data is shown"
         heading = math.degrees(heading_angle_of(s.views[0].state(t).wxyz)) % 360
         assert int(hud("heading")) == round(heading) % 360
         assert hud("frame").startswith(frame)

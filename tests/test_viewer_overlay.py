@@ -270,3 +270,86 @@ def test_meshes_face_outwards_so_back_faces_can_be_culled() -> None:
     sv, sf = meshes.spinner(0.01, 0.02)
     cs = sv[sf].mean(axis=1)
     assert np.all(np.einsum("ij,ij->i", _normals(sv, sf), cs - np.array([0.007, 0.0, 0.0])) > 0)
+
+
+# --- the attitude and air data the plots show (viewer/attitude.py) --------------------------------
+
+def _zxy_quat(yaw, roll, pitch):  # type: ignore[no-untyped-def]
+    from viewer.frames import quat_from_axis_angle, quat_mul
+
+    return quat_mul(quat_mul(quat_from_axis_angle((0, 0, 1), yaw), quat_from_axis_angle((1, 0, 0), roll)),
+                    quat_from_axis_angle((0, 1, 0), pitch))
+
+
+def test_zxy_angles_recover_the_rotation_and_the_familiar_ones() -> None:
+    from viewer.attitude import zxy_angles
+
+    rng = np.random.default_rng(21)
+    yaw, roll, pitch = rng.uniform(-3.1, 3.1, 200), rng.uniform(-1.5, 1.5, 200), rng.uniform(-3.1, 3.1, 200)
+    q = _zxy_quat(yaw, roll, pitch)
+    a = zxy_angles(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+    assert np.allclose(a["roll_zxy"], roll, atol=1e-12) and np.allclose(a["pitch_zxy"], pitch, atol=1e-12)
+    # yaw is unwrapped over the sequence: equal modulo whole turns
+    assert np.allclose(np.angle(np.exp(1j * (a["yaw_zxy"] - yaw))), 0.0, atol=1e-12)
+    # wings level with |pitch| < 90 deg: the FMU's ZYX angles; hover (ZYX pitch 90): pitch 90, yaw = the belly's azimuth
+    for r, p, y in ((0.0, 0.3, 1.0), (0.0, -1.2, -2.5), (0.0, math.pi / 2, 0.7)):
+        q = quat_from_euler_zyx(np.array([r]), np.array([p]), np.array([y]))
+        a = zxy_angles(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+        assert (a["roll_zxy"][0], a["pitch_zxy"][0], a["yaw_zxy"][0]) == pytest.approx((r, p, y), abs=1e-12)
+
+
+def test_hover_attitude_is_continuous_where_the_zyx_angles_jump() -> None:
+    """A hover wobbling through pitch 90 deg by 1 deg while yawing: the ZYX roll and yaw jump by
+    ~180-360 deg between samples, the Z-X-Y angles change by what the vehicle turned."""
+    from viewer.attitude import zxy_angles
+
+    t = np.linspace(0.0, 10.0, 1001)
+    yaw, roll, pitch = 0.4 * t, np.radians(2.0) * np.sin(1.3 * t), np.radians(90.0 + 1.0 * np.sin(2.1 * t))
+    q = _zxy_quat(yaw, roll, pitch)
+    w, x, y, z = q.T
+    zyx_roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    zyx_yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    assert np.abs(np.diff(zyx_roll)).max() > math.radians(170) and np.abs(np.diff(zyx_yaw)).max() > math.radians(170)
+    a = zxy_angles(w, x, y, z)
+    for k, truth in (("roll_zxy", roll), ("pitch_zxy", pitch), ("yaw_zxy", yaw)):
+        assert np.allclose(a[k], truth, atol=1e-12), k   # yaw unwrapped: 0 to 4 rad, not folded
+        assert np.abs(np.diff(a[k])).max() < math.radians(0.5), k
+
+
+def test_air_data_is_shown_above_one_metre_per_second_only() -> None:
+    from viewer.attitude import AIR_DATA_MIN_SPEED, air_data_columns
+
+    speed = np.array([0.0, 0.5, 0.99, 1.01, 5.0, 5.0, 5.0, 0.2, 3.0, 3.0])
+    beta = np.array([0.0, 0.1, 0.0, 0.0, 1.4, 0.2, 0.2, 0.0, 0.1, 0.1])   # 5 cos(1.4) = 0.85 m/s in the plane
+    alpha = np.array([0.1, 3.0, -3.0, 0.2, 0.3, 3.1, -3.1, 1.0, -3.1, 3.1])
+    out = air_data_columns({"airspeed": speed, "alpha": alpha, "beta": beta})
+    assert AIR_DATA_MIN_SPEED == 1.0
+    assert np.isnan(out["beta"]).tolist() == [True, True, True, False, False, False, False, True, False, False]
+    assert np.isnan(out["alpha"]).tolist() == [True, True, True, False, True, False, False, True, False, False]
+    # tail first (alpha near +-180 deg): unwrapped within a stretch, each stretch from the principal value
+    assert out["alpha"][5:7] == pytest.approx([3.1, 2 * math.pi - 3.1]) and out["alpha"][8:10] == pytest.approx([-3.1, -2 * math.pi + 3.1])
+
+
+def test_derived_attitude_of_a_growing_flight_is_that_of_the_whole(flight) -> None:  # type: ignore[no-untyped-def]
+    """Live mode recomputes the derived columns as rows arrive and sends only the new rows: what was
+    sent of a prefix must be what the whole flight has (unwrapping looks back, never ahead)."""
+    from viewer.signals import derived_columns
+
+    arr = hover_to_cruise(duration=20.0, rate=50.0)
+    arr["airspeed"][100:180] = 0.3   # a hover stretch: alpha hidden
+    full = derived_columns({n: arr[n] for n in arr.dtype.names}, 0.0)
+    assert {"roll_zxy", "pitch_zxy", "yaw_zxy", "ref_roll_zxy", "ref_pitch_zxy", "ref_yaw_zxy", "alpha", "beta"} <= set(full)
+    for n in (37, 150, 420, 777):
+        part = derived_columns({k: arr[k][:n] for k in arr.dtype.names}, 0.0)
+        for k, v in part.items():
+            assert np.array_equal(v, full[k][:n], equal_nan=True), (k, n)
+    assert np.abs(full["ref_yaw_zxy"] - full["yaw_zxy"]).max() < math.pi   # the setpoint on the flight's branch
+
+
+def test_attitude_signals_have_units_groups_and_descriptions() -> None:
+    for n in ("roll_zxy", "pitch_zxy", "yaw_zxy"):
+        s = signal_for(n)
+        assert (s.unit, s.group) == ("deg", "Attitude") and s.factor == pytest.approx(DEG) and "Z-X-Y" in s.description
+        r = signal_for("ref_" + n)
+        assert (r.unit, r.ref_of, r.group) == ("deg", n, "References (setpoints)")
+    assert "shown where the airspeed exceeds 1 m/s" in signal_for("alpha").description

@@ -1,7 +1,9 @@
 """The charts the plots dock opens with (the user adds, removes and rearranges them in the page).
 
 Each chart is a list of signals (columns) drawn together; a setpoint ``ref_X`` sits with its
-variable X.  Signals missing from every run are dropped, and so are charts left empty.
+variable X.  Signals missing from every run are dropped, and so are charts left empty.  The attitude
+is plotted as Z-X-Y Euler angles (``*_zxy``, viewer/attitude.py), continuous through hover, not the
+FMU's ZYX ``roll, pitch, yaw``, which jump by 360 deg there; alpha is shown above 1 m/s of airspeed.
 """
 
 from __future__ import annotations
@@ -11,10 +13,10 @@ from .runs import RunSet
 DEFAULT_CHARTS: tuple[tuple[str, ...], ...] = (
     ("height", "ref_height"),
     ("airspeed", "ref_airspeed"),
-    ("pitch", "ref_pitch", "alpha"),
+    ("pitch_zxy", "ref_pitch_zxy", "alpha"),
     ("omega1", "omega2"),
     ("delta1", "delta2"),
-    ("yaw", "ref_yaw", "roll"),
+    ("yaw_zxy", "ref_yaw_zxy", "roll_zxy"),
 )
 
 
