@@ -271,6 +271,53 @@ OUTPUTS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.causality == "ou
 PARAMETERS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.causality == "parameter")
 VEHICLE_PARAMETERS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.group == "vehicle")
 INITIAL_STATE_PARAMETERS: tuple[str, ...] = tuple(v.name for v in VARIABLES if v.group == "initial")
+
+# Where each vehicle default comes from (the vehicle table of docs/variables.md; tests/test_docs.py keeps
+# every vehicle parameter here).
+PROVENANCE: dict[str, str] = {
+    'mass': 'MAVion set',
+    'g': 'standard',
+    'rho': 'ISA sea level',
+    'Jxx': 'MAVion set (rough estimate; flat plate gives 0.0064)',
+    'Jyy': 'MAVion set (rough estimate; flat plate 0.0016)',
+    'Jzz': 'MAVion set (flat plate 0.0080)',
+    'Jxy': 'xz symmetry',
+    'Jxz': 'assumed 0',
+    'Jyz': 'xz symmetry',
+    'Jpx': 'MAVion set, Eq. 87 (disk)',
+    'Jpn': 'MAVion set',
+    'kf': 'MAVion set; decision 2 of docs/model.md (alt. 7.84e-6)',
+    'km': 'MAVion set',
+    'chord': 'paper Sec. VII.B (210 mm)',
+    'span': 'paper Sec. VII.B (420 mm)',
+    'wing_area': 'b c = 0.0882',
+    'dry_area': 'MAVion: all wet',
+    'prop_radius': 'MAVion set',
+    'Cd0': 'MAVion set',
+    'Cy0': 'MAVion set',
+    'Cla': 'thin airfoil, Eq. 62',
+    'ac_offset': '-0.1 c: AC 0.1c behind CG (10 % static margin, Sec. VII.B)',
+    'phi_mw_p': '|Clp|/2 = 0.25, Eq. 60',
+    'phi_mw_q': '|Cmq|/2, Eq. 60',
+    'phi_mw_r': '|Cnr|/2, Eq. 60',
+    'phi': 'decision 5 of docs/model.md (source: 0, excluded by the paper)',
+    'xi_f': 'MAVion set (elevons 33 % of chord)',
+    'xi_m': 'MAVion set',
+    'p1_x': 'MAVion set, Eq. 98',
+    'p1_y': 'MAVion set, Eq. 98',
+    'p1_z': 'MAVion set, Eq. 98',
+    'p2_x': 'MAVion set, Eq. 98',
+    'p2_y': 'MAVion set, Eq. 98',
+    'p2_z': 'MAVion set, Eq. 98',
+    'a1_x': 'MAVion set, Eq. 98',
+    'a1_y': 'MAVion set, Eq. 98',
+    'a1_z': 'MAVion set, Eq. 98',
+    'a2_x': 'MAVion set, Eq. 98',
+    'a2_y': 'MAVion set, Eq. 98',
+    'a2_z': 'MAVion set, Eq. 98',
+    'omega_max': 'MAVion set (to be confirmed in the source)',
+    'delta_max': 'MAVion set (to be confirmed in the source)',
+}
 N_REAL: int = sum(1 for v in VARIABLES if v.type == "Real")
 N_INTEGER: int = sum(1 for v in VARIABLES if v.type == "Integer")
 

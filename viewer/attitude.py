@@ -1,7 +1,7 @@
 """What the plots show of the attitude and the air data: angles that stay continuous through hover,
 and the angle of attack and sideslip only where they are defined.
 
-The FMU's ``roll, pitch, yaw`` are ZYX Euler angles (display outputs, README "Conventions"): they
+The FMU's ``roll, pitch, yaw`` are ZYX Euler angles (display outputs, docs/interface.md "Conventions"): they
 are singular at pitch +-90 deg, which is where a tail sitter hovers, so in hover roll and yaw jump
 between -180 and +180 deg (16 and 14 times in the built-in ``transition``) and the pitch folds back
 at 90 deg.  The plots use instead the Z-X-Y sequence of the same body frame (b1 nose, b2 right wing,
