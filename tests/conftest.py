@@ -1,9 +1,17 @@
-"""Shared fixtures: the FMU is built once per test session from the working tree."""
+"""Shared fixtures.  The FMUs are built from the working tree once for every state of its sources:
+``built_fmus`` builds them into pytest's cache, keyed on a hash of the sources and the toolchains,
+under a file lock, so that pytest-xdist's workers (scripts/test.sh runs ``-n auto``) and later
+sessions share one build (docs/testing.md, "Adding a test")."""
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -11,18 +19,89 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "test-artifacts"
+# what the FMUs are built from: their hash names the build
+BUILD_INPUTS = ("fmu_src", "fmubuild", "tailsitter_fmu", "build.py", "setup.py", "requirements.txt", "pyproject.toml")
+TOOLCHAINS = ("gcc", "x86_64-w64-mingw32-gcc")
+KEEP_BUILDS = 2  # source states kept in the cache (the newest)
 
 
-@pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """(TailSitter.fmu, TailSitter-fmi3.fmu): FMI 2.0 and 3.0, every platform, built once per session
-    by ``python build.py`` into a temp dir."""
-    out = tmp_path_factory.mktemp("fmu") / "TailSitter.fmu"
+def source_hash() -> str:
+    """SHA-256 of the build's inputs (the files git would commit under BUILD_INPUTS, with their
+    paths, tracked or new), the compilers' versions and this Python's."""
+    h = hashlib.sha256()
+    try:
+        out = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard", "--", *BUILD_INPUTS],
+                             cwd=ROOT, capture_output=True, check=True).stdout
+        files = sorted({f for f in out.decode().split("\0") if f})
+    except (OSError, subprocess.CalledProcessError):  # not a git checkout: every file there
+        files = sorted(str(p.relative_to(ROOT)) for d in BUILD_INPUTS for p in ([ROOT / d] if (ROOT / d).is_file()
+                       else (ROOT / d).rglob("*")) if p.is_file() and "__pycache__" not in p.parts)
+    for f in files:
+        p = ROOT / f
+        if p.is_file() and "__pycache__" not in p.parts:
+            h.update(f.encode() + b"\0" + p.read_bytes() + b"\0")
+    for cc in TOOLCHAINS:
+        try:
+            h.update(subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.encode())
+        except OSError:
+            h.update(f"no {cc}".encode())
+    h.update(sys.version.encode())
+    return h.hexdigest()[:20]
+
+
+@contextmanager
+def file_lock(path: Path) -> Iterator[None]:
+    """An exclusive lock on ``path`` (flock: released when the process ends, even by a crash)."""
+    import fcntl
+
+    with open(path, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def shared_build(cache: Path, key: str, build) -> Path:  # type: ignore[no-untyped-def]
+    """``cache/key``: made once by ``build(directory)`` under a lock, reused by every process after."""
+    cache.mkdir(parents=True, exist_ok=True)
+    done = cache / key
+    with file_lock(cache / f"{key}.lock"):
+        if not (done / ".complete").is_file():
+            tmp = cache / f"{key}.tmp-{os.getpid()}"
+            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.mkdir()
+            build(tmp)
+            (tmp / ".complete").write_text(key + "\n")
+            shutil.rmtree(done, ignore_errors=True)
+            tmp.rename(done)
+            older = sorted((d for d in cache.iterdir() if d.is_dir() and d.name != key and ".tmp-" not in d.name),
+                           key=lambda d: d.stat().st_mtime)
+            for d in older[:max(0, len(older) - (KEEP_BUILDS - 1))]:
+                shutil.rmtree(d, ignore_errors=True)
+                (cache / f"{d.name}.lock").unlink(missing_ok=True)
+        os.utime(done)
+    return done
+
+
+def _build_all(directory: Path) -> None:
+    out = directory / "TailSitter.fmu"
     proc = subprocess.run([sys.executable, str(ROOT / "build.py"), "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT)
     if proc.returncode != 0:
         pytest.fail(f"build.py failed:\n{proc.stdout}\n{proc.stderr}")
-    return out, out.with_name("TailSitter-fmi3.fmu")
+
+
+@pytest.fixture(scope="session")
+def built_fmus(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """(TailSitter.fmu, TailSitter-fmi3.fmu): FMI 2.0 and 3.0, every platform, with the controller
+    FMUs, the system files and the compiled master beside them, built by ``python build.py`` once per
+    state of the sources (pytest's cache ``.pytest_cache/d/fmus/<hash>/``; without the cache plugin, the
+    run's shared temp dir).  Tests must not write into that directory."""
+    cache = (request.config.cache.mkdir("fmus") if request.config.cache is not None
+             else tmp_path_factory.getbasetemp().parent / "fmus")
+    d = shared_build(Path(cache), source_hash(), _build_all)
+    return d / "TailSitter.fmu", d / "TailSitter-fmi3.fmu"
 
 
 @pytest.fixture(scope="session")
