@@ -157,6 +157,10 @@ def test_live_view_of_the_transition_plots_hover_without_jumps(transition: np.nd
                      timeout=30.0, what="the whole flight in the page")
             wait_for(lambda: page.evaluate("() => window.__tsv.last.live") is False, what="the live flag to go")
             assert np.array_equal(res.result, transition)   # the flight the other test exports
+            # every row reached the page once, in order (a tab that connected while the flight started
+            # used to miss the rows pushed while it was being set up)
+            got_t = np.array(page.evaluate("() => Array.from(window.__tsv.data.runs[0].t)"))
+            assert np.array_equal(got_t, transition["time"]), (got_t.size, transition.size)
             check_default_plots(page, artifacts_dir / "viewer_transition_live.png")
             # negative control: the FMU's ZYX yaw and roll, as the attitude chart showed them, fail the check
             n = page.evaluate("() => { window.__tsv.dock.addChart(['yaw', 'roll']); return window.__tsv.dock.cards.length; }")

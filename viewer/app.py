@@ -45,9 +45,10 @@ class ViewerApp:
 
     # --- tabs -----------------------------------------------------------------------------------
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        s = Session(self, client)
+        # under the lock live_rows holds: a tab either gets the rows in its first payload or as an
+        # append after it, never neither (a tab opened while a live flight grew lost rows)
         with self._lock:
-            self.sessions[client.client_id] = s
+            self.sessions[client.client_id] = Session(self, client)
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -157,8 +158,8 @@ class ViewerApp:
         """The live run (the last) grew by rows start:stop: every tab extends it."""
         with self._lock:
             self.runs = runs
-        for s in self.all_sessions():
-            s.live_rows(len(runs) - 1, start, stop)
+            for s in list(self.sessions.values()):
+                s.live_rows(len(runs) - 1, start, stop)
 
     # --- messages -------------------------------------------------------------------------------
     def notify(self, client: viser.ClientHandle | None, title: str, body: str) -> None:
