@@ -170,3 +170,15 @@ def mission_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory):
     res = scenarios.ScenarioResult(scenario=sc, result=r, plan=pl, metrics=scenarios.compute_metrics(sc, r, pl, p),
                                    params=p)
     return res, out, text.getvalue()
+
+
+# The files that take the longest (docs/testing.md, measured with --durations), collected first: with
+# pytest-xdist's --dist loadfile each file runs whole on one worker, so a long file started last would
+# keep one worker busy after the others are done.  Order only: no test depends on it.
+SLOW_FIRST = ("test_install.py", "test_long_run.py", "test_platforms.py", "test_controller_fmu.py",
+              "test_closed_loop.py", "test_viewer_browser.py")
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda it: rank.get(it.path.name, len(SLOW_FIRST)))   # stable: the rest keep their order
