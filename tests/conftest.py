@@ -174,8 +174,10 @@ def mission_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory):
 
 # The files that take the longest (docs/testing.md, measured with --durations), collected first: with
 # pytest-xdist's --dist loadfile each file runs whole on one worker, so a long file started last would
-# keep one worker busy after the others are done.  Order only: no test depends on it.
-SLOW_FIRST = ("test_install.py", "test_wheel.py", "test_long_run.py", "test_platforms.py", "test_controller_fmu.py",
+# keep one worker busy after the others are done.  test_long_run (which needs the FMUs) first, so that
+# one worker builds them while the other runs the set-up and wheel tests, which do not need them.
+# Order only: no test depends on it.
+SLOW_FIRST = ("test_long_run.py", "test_install.py", "test_wheel.py", "test_platforms.py", "test_controller_fmu.py",
               "test_closed_loop.py", "test_viewer_browser.py")
 
 
