@@ -13,9 +13,15 @@ import zipfile
 from pathlib import Path
 
 from . import binaries, md2, md3
-from .cheaders import config_header, variables_header
-from .spec import SRC, ModelSpec, generated_headers
+from .cheaders import config_header, start_format_header, variables_header
+from .spec import SRC, ModelSpec
 from .toolchains import HOST, TARGETS, ToolchainError, compile_library
+
+def generated_headers(spec: ModelSpec) -> dict[str, str]:
+    """Every generated header of a model's FMU besides variables.h and fmu_config.h: the core's
+    start_format.h (fmu_start.c reads an exported FMU's start values, docs/export.md) and the model's own."""
+    return {"start_format.h": start_format_header(), **spec.generated}
+
 
 # What each platform's binary may depend on: its C library and nothing else.
 ALLOWED_LIBRARIES = {

@@ -43,6 +43,7 @@ from typing import Any
 from ..parameters import ParameterError, with_overrides
 from ..variables import INITIAL_STATE_PARAMETERS
 from .heading import HeadingLaw, HeadingLawError
+from .mission_timeline import mission_times
 from .settings import (KINDS, MAX_CLIMB_RATE, MAX_DURATION, MAX_GUST, MAX_STEP, MAX_STEPS, MAX_TURBULENCE_SCALE,
                        MAX_WIND_20FT, SCENARIO_DIR, SPECS, Common, Gust, Scenario, ScenarioError, Turbulence, Wind,
                        number)
@@ -272,8 +273,6 @@ def _check_mission(src: str, s: Any) -> None:
         raise ScenarioError(f"{src}: [mission] back_climb_end = {s.back_climb_end:g} must be within (0, 1]")
     if not -180.0 <= s.vane_offset_deg <= 180.0:
         raise ScenarioError(f"{src}: [mission] vane_offset_deg = {s.vane_offset_deg:g} must be within -180 to 180 deg")
-    from .mission import mission_times
-
     try:
         mission_times(s)
     except ValueError as e:
@@ -301,11 +300,12 @@ def load(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name, or a scenario TOML file by path."""
     text_name = str(name_or_path)
     path = Path(text_name)
-    if text_name in KINDS and not path.exists():
+    names = builtin_names()
+    if text_name in names and not path.exists():
         path = SCENARIO_DIR / f"{text_name}.toml"
     elif not path.suffix and not path.exists():
-        raise ScenarioError(f"unknown scenario {text_name!r}{_suggest(text_name, list(KINDS))}: a built-in name "
-                            f"({', '.join(KINDS)}) or a path to a .toml file")
+        raise ScenarioError(f"unknown scenario {text_name!r}{_suggest(text_name, list(names))}: a built-in name "
+                            f"({', '.join(names)}) or a path to a .toml file")
     try:
         raw = path.read_bytes()
     except OSError as e:
@@ -318,7 +318,10 @@ def load(name_or_path: str | Path) -> Scenario:
 
 
 def builtin_names() -> tuple[str, ...]:
-    return KINDS
+    """The built-in scenarios: the TOML files of flight/builtin/ (one per kind, in the order of KINDS;
+    any other file after them, by name)."""
+    stems = [p.stem for p in SCENARIO_DIR.glob("*.toml")]
+    return tuple(sorted(stems, key=lambda s: (KINDS.index(s) if s in KINDS else len(KINDS), s)))
 
 
 ENVIRONMENT_TABLES = ("wind", "turbulence", "parameters")
