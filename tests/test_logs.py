@@ -25,12 +25,10 @@ import pytest
 
 from tailsitter_fmu.flight.phases import CODES
 from tailsitter_fmu.logs import COLUMNS, LogError, read_log
-from tailsitter_fmu.logs.common import quat_mul
 from tailsitter_fmu.logs.dataflash import DataFlash
-from tailsitter_fmu.logs.px4 import Q_MC_FW
 
 sys.path.insert(0, str(Path(__file__).parent))
-from ulog_writer import Topic, write_ulog  # noqa: E402
+from ulog_writer import TOPICS, tailsitter_samples, write_ulog  # noqa: E402
 
 
 
@@ -135,6 +133,30 @@ def test_bin_rates_accelerations_airspeed_match_the_truth(ardupilot) -> None:
     assert abs(np.median(c["accel_x"][_as_vtol(c["phase"]) == CODES["hover"]]) - 9.81) < 0.05  # VTOL: thrust = weight
     cruise = c["phase"] == CODES["cruise"]
     assert _rms((c["airspeed"] - tr["airspeed"])[cruise]) < 1.0
+
+
+def test_bin_imu_columns_lag_the_truth_by_their_low_pass_filter(ardupilot, ardupilot_flight) -> None:
+    """ArduPilot logs its IMU samples after its second-order low-pass filters (INS_GYRO_FILTER,
+    INS_ACCEL_FILTER: 20 Hz for the MAVion): read_log_info names them, and the logged gyro and
+    accelerometer are the truth delayed by that filter's low-frequency group delay, sqrt(2) / (2 pi fc)
+    = 11.3 ms (measured: 11-13 ms; the attitude and the velocity, the EKF's, are not delayed so)."""
+    from tailsitter_fmu.identify.resample import lowpass_delay
+    from tailsitter_fmu.logs import read_log_info
+
+    cols, info = read_log_info(ardupilot_flight.bin)
+    assert info.kind == "bin" and info.parameters["INS_GYRO_FILTER"] == 20.0
+    assert info.lowpass_hz == {k: 20.0 for k in ("p", "q", "r", "accel_x", "accel_y", "accel_z")}
+    np.testing.assert_array_equal(cols["q"], ardupilot.log["q"])
+    truth = _csv(ardupilot_flight.csv)
+    a, b, _ = ardupilot.clock
+    tp = a * cols["time"] + b
+    air = (cols["phase"] != CODES["ground"]) & (tp > truth["time"][0] + 0.1)
+    lags = np.arange(0.0, 0.0301, 0.0005)
+    for k in ("q", "accel_z"):
+        err = [_rms(cols[k][air] - np.interp(tp[air] - lag, truth["time"], truth[k])) for lag in lags]
+        best = lags[int(np.argmin(err))]
+        assert abs(best - lowpass_delay(20.0)) < 0.002, (k, best)
+        assert min(err) < 0.3 * err[0], k    # the delay is most of what differs
 
 
 def test_bin_actuators_through_the_mixer_are_the_bridge_inputs(ardupilot) -> None:
@@ -247,35 +269,7 @@ def test_bin_of_another_vehicle_is_refused(ardupilot_flight, tmp_path: Path) -> 
 
 # --- PX4 ------------------------------------------------------------------------------------------
 
-TOPICS = [
-    Topic("vehicle_attitude", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[4] q",
-                               "float[4] delta_q_reset", "uint8_t quat_reset_counter"]),
-    Topic("vehicle_local_position", ["uint64_t timestamp", "uint64_t timestamp_sample", "bool xy_valid",
-                                     "bool z_valid", "bool v_xy_valid", "bool v_z_valid", "float x", "float y",
-                                     "float z", "float vx", "float vy", "float vz", "double ref_lat",
-                                     "double ref_lon", "float ref_alt"]),
-    Topic("vehicle_angular_velocity", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[3] xyz",
-                                       "float[3] xyz_derivative"]),
-    Topic("sensor_combined", ["uint64_t timestamp", "float[3] gyro_rad", "uint32_t gyro_integral_dt",
-                              "int32_t accelerometer_timestamp_relative", "float[3] accelerometer_m_s2",
-                              "uint32_t accelerometer_integral_dt", "uint8_t accelerometer_clipping",
-                              "uint8_t gyro_clipping", "uint8_t accel_calibration_count",
-                              "uint8_t gyro_calibration_count"]),
-    Topic("actuator_motors", ["uint64_t timestamp", "uint64_t timestamp_sample", "uint16_t reversible_flags",
-                              "float[12] control"]),
-    Topic("actuator_servos", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[8] control"]),
-    Topic("vehicle_status", ["uint64_t timestamp", "uint64_t armed_time", "uint64_t takeoff_time",
-                             "uint8_t arming_state", "uint8_t nav_state", "uint8_t vehicle_type", "bool is_vtol",
-                             "bool is_vtol_tailsitter", "bool in_transition_mode", "bool in_transition_to_fw"]),
-    Topic("airspeed_validated", ["uint64_t timestamp", "float indicated_airspeed_m_s",
-                                 "float calibrated_airspeed_m_s", "float true_airspeed_m_s"]),
-]
 T0_US = 30_000_000   # PX4's clock at the flight's start (its boot 30 s earlier)
-
-
-def _mc(v: np.ndarray) -> np.ndarray:
-    """Fixed-wing body vectors (n, 3) of a tail sitter in PX4's multicopter frame."""
-    return np.stack([v[:, 2], v[:, 1], -v[:, 0]], axis=-1)
 
 
 @pytest.fixture(scope="module")
@@ -285,42 +279,7 @@ def px4_flight(tmp_path_factory: pytest.TempPathFactory):
 
     r = closed_loop.run(scenarios.load("transition"), master="c").result
     fw = {k: np.asarray(r[k], dtype=float) for k in r.dtype.names}
-    n = fw["time"].size
-    ts = (T0_US + np.round(fw["time"] * 1e6)).astype(np.int64)
-    q_mc = quat_mul(np.stack([fw[f"quat_{c}"] for c in "wxyz"], axis=-1), Q_MC_FW * np.array([1, -1, -1, -1]))
-    w_mc = _mc(np.stack([fw[k] for k in ("p", "q", "r")], axis=-1))
-    a_mc = _mc(np.stack([fw[f"accel_{c}"] for c in "xyz"], axis=-1))
-    motors = np.full((n, 12), np.nan)
-    motors[:, 0], motors[:, 1] = fw["omega1"] / -850.0, fw["omega2"] / 850.0
-    servos = np.zeros((n, 8))
-    servos[:, 0], servos[:, 1] = fw["delta1"] / 0.5, fw["delta2"] / 0.5
-    samples: dict[str, list[dict]] = {t.name: [] for t in TOPICS}
-    for i in range(n):
-        t = int(ts[i])
-        samples["vehicle_attitude"].append({"timestamp": t, "timestamp_sample": t, "q": q_mc[i]})
-        samples["vehicle_local_position"].append({
-            "timestamp": t, "timestamp_sample": t, "xy_valid": 1, "z_valid": 1, "v_xy_valid": 1, "v_z_valid": 1,
-            "x": fw["pos_n"][i], "y": fw["pos_e"][i], "z": fw["pos_d"][i], "vx": fw["vel_n"][i],
-            "vy": fw["vel_e"][i], "vz": fw["vel_d"][i], "ref_lat": 43.565, "ref_lon": 1.475, "ref_alt": 150.0})
-        samples["vehicle_angular_velocity"].append({"timestamp": t, "timestamp_sample": t, "xyz": w_mc[i]})
-        samples["sensor_combined"].append({"timestamp": t, "gyro_rad": w_mc[i], "gyro_integral_dt": 10000,
-                                           "accelerometer_m_s2": a_mc[i], "accelerometer_integral_dt": 10000})
-        samples["actuator_motors"].append({"timestamp": t, "timestamp_sample": t, "control": motors[i]})
-        samples["actuator_servos"].append({"timestamp": t, "timestamp_sample": t, "control": servos[i]})
-        if i % 5 == 0:
-            samples["airspeed_validated"].append({"timestamp": t, "indicated_airspeed_m_s": fw["airspeed"][i],
-                                                  "calibrated_airspeed_m_s": fw["airspeed"][i],
-                                                  "true_airspeed_m_s": fw["airspeed"][i]})
-    ph = fw["phase"].astype(int)
-    for i in range(n):
-        if i % 50 and ph[i] == ph[i - 1]:
-            continue   # PX4 publishes vehicle_status on a change and at 2 Hz
-        p = ph[i]
-        samples["vehicle_status"].append({
-            "timestamp": int(ts[i]), "armed_time": T0_US - 1_000_000, "arming_state": 2, "nav_state": 3,
-            "vehicle_type": 2 if p in (CODES["cruise"], CODES["back-transition"]) else 1, "is_vtol": 1,
-            "is_vtol_tailsitter": 1, "in_transition_mode": int(p in (CODES["transition"], CODES["back-transition"])),
-            "in_transition_to_fw": int(p == CODES["transition"])})
+    samples, q_mc = tailsitter_samples(fw, T0_US)
     d = tmp_path_factory.mktemp("ulog")
     path = write_ulog(d / "transition.ulg", TOPICS, samples, info={"sys_name": "PX4", "ver_hw": "SITL"},
                       params={"VT_TYPE": 0, "SYS_AUTOSTART": 13200}, start_us=T0_US - 1_000_000)

@@ -23,6 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from tailsitter_fmu.flight.phases import CODES
+from tailsitter_fmu.logs.common import quat_mul
+from tailsitter_fmu.logs.px4 import Q_MC_FW
+
 MAGIC = b"ULog\x01\x12\x35"
 VERSION = 1
 # ULog type -> (struct code, size)
@@ -100,3 +104,87 @@ def write_ulog(path: str | Path, topics: Sequence[Topic], samples: Mapping[str, 
     p = Path(path)
     p.write_bytes(bytes(out))
     return p
+
+
+# --- a PX4 tail sitter's log of a flight of the FMU ------------------------------------------------
+
+TOPICS = [
+    Topic("vehicle_attitude", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[4] q",
+                               "float[4] delta_q_reset", "uint8_t quat_reset_counter"]),
+    Topic("vehicle_local_position", ["uint64_t timestamp", "uint64_t timestamp_sample", "bool xy_valid",
+                                     "bool z_valid", "bool v_xy_valid", "bool v_z_valid", "float x", "float y",
+                                     "float z", "float vx", "float vy", "float vz", "double ref_lat",
+                                     "double ref_lon", "float ref_alt"]),
+    Topic("vehicle_angular_velocity", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[3] xyz",
+                                       "float[3] xyz_derivative"]),
+    Topic("sensor_combined", ["uint64_t timestamp", "float[3] gyro_rad", "uint32_t gyro_integral_dt",
+                              "int32_t accelerometer_timestamp_relative", "float[3] accelerometer_m_s2",
+                              "uint32_t accelerometer_integral_dt", "uint8_t accelerometer_clipping",
+                              "uint8_t gyro_clipping", "uint8_t accel_calibration_count",
+                              "uint8_t gyro_calibration_count"]),
+    Topic("actuator_motors", ["uint64_t timestamp", "uint64_t timestamp_sample", "uint16_t reversible_flags",
+                              "float[12] control"]),
+    Topic("actuator_servos", ["uint64_t timestamp", "uint64_t timestamp_sample", "float[8] control"]),
+    Topic("vehicle_status", ["uint64_t timestamp", "uint64_t armed_time", "uint64_t takeoff_time",
+                             "uint8_t arming_state", "uint8_t nav_state", "uint8_t vehicle_type", "bool is_vtol",
+                             "bool is_vtol_tailsitter", "bool in_transition_mode", "bool in_transition_to_fw"]),
+    Topic("airspeed_validated", ["uint64_t timestamp", "float indicated_airspeed_m_s",
+                                 "float calibrated_airspeed_m_s", "float true_airspeed_m_s"]),
+]
+
+
+def _mc(v: np.ndarray) -> np.ndarray:
+    """Fixed-wing body vectors (n, 3) of a tail sitter in PX4's multicopter frame."""
+    return np.stack([v[:, 2], v[:, 1], -v[:, 0]], axis=-1)
+
+
+def tailsitter_samples(fw: Mapping[str, np.ndarray], t0_us: int, logged: np.ndarray | None = None,
+                       attitude_every: int = 1,
+                       rates: np.ndarray | None = None) -> tuple[dict[str, list[dict]], np.ndarray]:
+    """(samples of TOPICS, the multicopter-frame quaternions) of a flight of the FMU (result columns
+    ``fw``) as a PX4 tail sitter logs it: the attitude in its multicopter frame, the rates and
+    accelerations too, normalised actuator commands (motor 1 left, servo 1 left), the VTOL state from
+    the phases, timestamps ``t0_us`` + the flight's time.  ``logged``: the rows written (default
+    all: a row left out is a sample lost); ``attitude_every``: the attitude and the position in every
+    k-th written row only; ``rates``: (n, 3) body rates for vehicle_angular_velocity (default p, q, r)."""
+    n = fw["time"].size
+    rows = np.flatnonzero(np.ones(n, dtype=bool) if logged is None else logged)
+    ts = (t0_us + np.round(fw["time"] * 1e6)).astype(np.int64)
+    q_mc = quat_mul(np.stack([fw[f"quat_{c}"] for c in "wxyz"], axis=-1), Q_MC_FW * np.array([1, -1, -1, -1]))
+    w_fw = np.stack([fw[k] for k in ("p", "q", "r")], axis=-1)
+    w_mc = _mc(w_fw)
+    wf_mc = w_mc if rates is None else _mc(np.asarray(rates, dtype=float))
+    a_mc = _mc(np.stack([fw[f"accel_{c}"] for c in "xyz"], axis=-1))
+    motors = np.full((n, 12), np.nan)
+    motors[:, 0], motors[:, 1] = fw["omega1"] / -850.0, fw["omega2"] / 850.0
+    servos = np.zeros((n, 8))
+    servos[:, 0], servos[:, 1] = fw["delta1"] / 0.5, fw["delta2"] / 0.5
+    samples: dict[str, list[dict]] = {t.name: [] for t in TOPICS}
+    for j, i in enumerate(rows):
+        t = int(ts[i])
+        if j % attitude_every == 0:
+            samples["vehicle_attitude"].append({"timestamp": t, "timestamp_sample": t, "q": q_mc[i]})
+            samples["vehicle_local_position"].append({
+                "timestamp": t, "timestamp_sample": t, "xy_valid": 1, "z_valid": 1, "v_xy_valid": 1, "v_z_valid": 1,
+                "x": fw["pos_n"][i], "y": fw["pos_e"][i], "z": fw["pos_d"][i], "vx": fw["vel_n"][i],
+                "vy": fw["vel_e"][i], "vz": fw["vel_d"][i], "ref_lat": 43.565, "ref_lon": 1.475, "ref_alt": 150.0})
+        samples["vehicle_angular_velocity"].append({"timestamp": t, "timestamp_sample": t, "xyz": wf_mc[i]})
+        samples["sensor_combined"].append({"timestamp": t, "gyro_rad": w_mc[i], "gyro_integral_dt": 10000,
+                                           "accelerometer_m_s2": a_mc[i], "accelerometer_integral_dt": 10000})
+        samples["actuator_motors"].append({"timestamp": t, "timestamp_sample": t, "control": motors[i]})
+        samples["actuator_servos"].append({"timestamp": t, "timestamp_sample": t, "control": servos[i]})
+        if j % 5 == 0:
+            samples["airspeed_validated"].append({"timestamp": t, "indicated_airspeed_m_s": fw["airspeed"][i],
+                                                  "calibrated_airspeed_m_s": fw["airspeed"][i],
+                                                  "true_airspeed_m_s": fw["airspeed"][i]})
+    ph = fw["phase"].astype(int)
+    for i in range(n):
+        if i % 50 and ph[i] == ph[i - 1]:
+            continue   # PX4 publishes vehicle_status on a change and at 2 Hz
+        p = ph[i]
+        samples["vehicle_status"].append({
+            "timestamp": int(ts[i]), "armed_time": t0_us - 1_000_000, "arming_state": 2, "nav_state": 3,
+            "vehicle_type": 2 if p in (CODES["cruise"], CODES["back-transition"]) else 1, "is_vtol": 1,
+            "is_vtol_tailsitter": 1, "in_transition_mode": int(p in (CODES["transition"], CODES["back-transition"])),
+            "in_transition_to_fw": int(p == CODES["transition"])})
+    return samples, q_mc

@@ -9,15 +9,18 @@ Hamilton; the FMU's body axes x nose, y right wing, z belly), ``roll pitch yaw``
 log has an airspeed sensor), ``omega1 omega2 delta1 delta2`` (the FMU's inputs from the servo or
 actuator outputs through the mixer), ``phase`` (flight/phases.py codes), ``mode`` (the autopilot's own
 flight mode number) and ``armed`` (0/1).  Anything it cannot read as such raises :class:`LogError`.
+
+``read_log_info(path, mixer=None)`` gives the same columns and a :class:`LogInfo`: the autopilot's
+parameters and the cutoff of the low-pass filter it applied to each IMU column before logging it.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from .common import COLUMNS, FloatArray, LogError
+from .common import COLUMNS, FloatArray, LogError, LogInfo
 
-__all__ = ["COLUMNS", "LogError", "ULOG_MAGIC", "DATAFLASH_MAGIC", "log_kind", "read_log"]
+__all__ = ["COLUMNS", "LogError", "LogInfo", "ULOG_MAGIC", "DATAFLASH_MAGIC", "log_kind", "read_log", "read_log_info"]
 
 DATAFLASH_MAGIC = b"\xa3\x95\x80"
 ULOG_MAGIC = b"ULog\x01\x12\x35"
@@ -42,6 +45,11 @@ def read_log(path: str | Path, mixer=None) -> dict[str, FloatArray]:
     a mixer TOML file (default: the MAVion's SITL mixer); for a .ulg a
     :class:`tailsitter_fmu.logs.px4_mixer.ActuatorMap` or the path of its TOML file (default: the
     MAVion's, tailsitter_fmu/logs/data/px4-mavion.toml)."""
+    return read_log_info(path, mixer)[0]
+
+
+def read_log_info(path: str | Path, mixer=None) -> tuple[dict[str, FloatArray], LogInfo]:
+    """The columns of a flight log (as :func:`read_log`) and what the log says about them (LogInfo)."""
     p = Path(path)
     try:
         with p.open("rb") as f:
@@ -61,13 +69,15 @@ def read_log(path: str | Path, mixer=None) -> dict[str, FloatArray]:
             m = mixer if isinstance(mixer, Mixer) else load_mixer(mixer)
         except MixerError as e:
             raise LogError(str(e)) from None
-        return _ordered(read_bin(p, m))
+        cols, info = read_bin(p, m)
+        return _ordered(cols), info
     if kind == "ulg":
         from .px4 import read_ulg
         from .px4_mixer import ActuatorMap, load_actuator_map
 
         m = mixer if isinstance(mixer, ActuatorMap) else load_actuator_map(mixer)
-        return _ordered(read_ulg(p, m))
+        cols, info = read_ulg(p, m)
+        return _ordered(cols), info
     if not head:
         raise LogError(f"{p}: the file is empty")
     raise LogError(f"{p}: neither an ArduPilot DataFlash log (.bin, starts with A3 95 80) nor a PX4 ULog "

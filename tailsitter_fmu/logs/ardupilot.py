@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..flight.phases import CODES
-from .common import FloatArray, LogError, Series, assemble, hold
+from .common import FloatArray, LogError, LogInfo, Series, assemble, hold
 from .dataflash import DataFlash
 
 # ArduPlane's flight modes (mode number -> phase code; None: the phase follows the autopilot's flight
@@ -51,6 +51,8 @@ ITEM_LAND = (21, 85)      # NAV_LAND, NAV_VTOL_LAND
 AUTO = 10
 IMU_INSTANCE = 0
 ARSP_INSTANCE = 0
+# the second-order low-pass filters ArduPilot applies to the IMU samples it logs (AP_InertialSensor)
+LOWPASS = {"INS_GYRO_FILTER": ("p", "q", "r"), "INS_ACCEL_FILTER": ("accel_x", "accel_y", "accel_z")}
 MAX_SERVOS = 14
 
 
@@ -183,7 +185,12 @@ def phases(mode: np.ndarray, armed: np.ndarray, flying: np.ndarray, stage: np.nd
     return out
 
 
-def read_bin(path: str | Path, mixer) -> dict[str, FloatArray]:  # mixer: tailsitter_fmu.sitl.mixer.Mixer
+def lowpass(params: dict[str, float]) -> dict[str, float]:
+    """column -> cutoff (Hz) of the IMU's low-pass filters (INS_GYRO_FILTER, INS_ACCEL_FILTER; 0: off)."""
+    return {c: params[name] for name, cols in LOWPASS.items() if params.get(name, 0.0) > 0.0 for c in cols}
+
+
+def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]:  # mixer: sitl.mixer.Mixer
     from ..sitl.mixer import MixerError
 
     with DataFlash(path) as log:
@@ -227,7 +234,8 @@ def read_bin(path: str | Path, mixer) -> dict[str, FloatArray]:  # mixer: tailsi
                     "stat": Series("STAT", _seconds(stat["TimeUS"]), {"armed": stat["Armed"], "_flying": stat["isFlying"],
                                                                       "_stage": stat["Stage"]})}
         qtun = log.table("QTUN")
-        tailsitter = _params(log).get("Q_TAILSIT_ENABLE", 0.0) > 0.0
+        params = _params(log)
+        tailsitter = params.get("Q_TAILSIT_ENABLE", 0.0) > 0.0
         if tailsitter and qtun is not None and "Trn" in qtun and "Ast" in qtun:
             discrete["qtun"] = Series("QTUN", _seconds(qtun["TimeUS"]), {"_trn": qtun["Trn"], "_ast": qtun["Ast"]})
         item = _mission_item(log)
@@ -236,7 +244,7 @@ def read_bin(path: str | Path, mixer) -> dict[str, FloatArray]:  # mixer: tailsi
         cols = assemble(p, t_imu, att, continuous, discrete)
         cols["phase"] = phases(cols["mode"], cols["armed"], cols.pop("_flying"), cols.pop("_stage"),
                                cols.pop("_trn", None), cols.pop("_ast", None), p, cols.pop("_item", None)).astype(float)
-        return cols
+        return cols, LogInfo("bin", params, lowpass(params))
 
 
 def _mixer_time(e: Exception, t: FloatArray) -> str:

@@ -32,6 +32,16 @@ class LogError(ValueError):
     corrupt."""
 
 
+@dataclass(frozen=True)
+class LogInfo:
+    """What a log says about how its columns were measured (beside the columns themselves)."""
+
+    kind: str                               # "bin" (ArduPilot DataFlash) or "ulg" (PX4 ULog)
+    parameters: Mapping[str, float]         # the autopilot's parameters as the log holds them
+    lowpass_hz: Mapping[str, float]         # column -> cutoff (Hz) of the second-order low-pass filter the
+                                            # autopilot applied to it before logging (absent: none known)
+
+
 @dataclass
 class Series:
     """Samples of one or more signals at increasing times (s on the autopilot's clock)."""

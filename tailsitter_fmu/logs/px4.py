@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..flight.phases import CODES
-from .common import FloatArray, LogError, Series, assemble, quat_mul
+from .common import FloatArray, LogError, LogInfo, Series, assemble, quat_mul
 from .px4_mixer import MOTORS, SERVOS, ActuatorMap
 
 # q_y(+90 deg): the fixed-wing axes of a tail sitter in its multicopter frame
@@ -153,8 +153,10 @@ def _actuators(log: _Log, amap: ActuatorMap) -> Series:
                                                                                    "delta2"))})
 
 
-def read_ulg(path: str | Path, amap: ActuatorMap) -> dict[str, FloatArray]:
+def read_ulg(path: str | Path, amap: ActuatorMap) -> tuple[dict[str, FloatArray], LogInfo]:
     log = _Log(Path(path))
+    params = {k: float(v) for k, v in log.u.initial_parameters.items()}
+    lowpass: dict[str, float] = {}      # PX4's second-order low-pass filters of the topics read
     p = log.path
     status = log.need("vehicle_status", "arming, flight mode and VTOL state",
                       ("arming_state", "nav_state", "vehicle_type", "in_transition_mode", "in_transition_to_fw"))
@@ -171,6 +173,7 @@ def read_ulg(path: str | Path, amap: ActuatorMap) -> dict[str, FloatArray]:
     sc = log.get("sensor_combined")
     if av is not None:
         t_rate, w = _t(av), _vec(log.need("vehicle_angular_velocity", "the body rates", _fields({}, "xyz", 3)), "xyz", 3)
+        lowpass |= _cutoff(params, "IMU_GYRO_CUTOFF", ("p", "q", "r"))
     elif sc is not None:
         t_rate, w = _t(sc), _vec(log.need("sensor_combined", "the body rates", _fields({}, "gyro_rad", 3)), "gyro_rad", 3)
     else:
@@ -180,6 +183,7 @@ def read_ulg(path: str | Path, amap: ActuatorMap) -> dict[str, FloatArray]:
     else:
         va = log.need("vehicle_acceleration", "the specific force (or sensor_combined)", _fields({}, "xyz", 3))
         t_acc, a = _t(va), _vec(va, "xyz", 3)
+        lowpass |= _cutoff(params, "IMU_ACCEL_CUTOFF", ("accel_x", "accel_y", "accel_z"))
     if ts_frame:
         w, a = _to_fw(w), _to_fw(a)
     rates = Series("body rates", t_rate, {"p": w[:, 0], "q": w[:, 1], "r": w[:, 2]})
@@ -203,4 +207,10 @@ def read_ulg(path: str | Path, amap: ActuatorMap) -> dict[str, FloatArray]:
     landed = cols.pop("_landed", np.zeros_like(arming))
     cols["phase"] = phases(arming, landed, cols["mode"], cols.pop("_vtype"), cols.pop("_trans"), cols.pop("_to_fw"),
                            p).astype(float)
-    return cols
+    return cols, LogInfo("ulg", params, lowpass)
+
+
+def _cutoff(params: dict[str, float], name: str, cols: tuple[str, ...]) -> dict[str, float]:
+    """The columns filtered by PX4's low-pass ``name`` (vehicle_angular_velocity: IMU_GYRO_CUTOFF,
+    vehicle_acceleration: IMU_ACCEL_CUTOFF; sensor_combined is not low-passed), when the log has it > 0."""
+    return {c: params[name] for c in cols} if params.get(name, 0.0) > 0.0 else {}
