@@ -8,7 +8,10 @@
   the 20 ms elevon lag at 10 ms samples, docs/identification.md);
 * a flight without lateral motion is refused, naming the lateral parameters;
 * the filter's derivative is exactly its weighted interval means (the identity the fit rests on);
-* .bin/.ulg go through tailsitter_fmu.logs.read_log (a clear error where it is missing).
+* a PX4 log of that flight (a .ulg file through pyulog: uneven times, the attitude at half the rate)
+  identified back within stated bounds, its gyro filter's delay taken, ``--mixer`` for swapped motors;
+  a log without what the fit needs, a mixer for a CSV, a bad rate: refused, naming it (the ArduPlane
+  SITL flight of a perturbed vehicle: tests/test_identify_sitl.py).
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ import contextlib
 import io
 import re
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +30,8 @@ from tailsitter_fmu.identify import flight
 from tailsitter_fmu.identify.catalog import IdentificationError
 from tailsitter_fmu.identify.flight_data import apply, apply_intervals, filters, read_flight, samples, savgol
 from tailsitter_fmu.parameters import load_parameter_file, with_overrides
+
+sys.path.insert(0, str(Path(__file__).parent))
 
 PERTURBED = dict(Cd0=0.12, Cy0=0.12, Cla=6.6, ac_offset=-0.025, xi_f=0.30, xi_m=0.72, kf=4.7e-6, km=2.6e-7,
                  phi_mw_p=0.30, phi_mw_q=0.30, phi_mw_r=0.20, Jxx=0.0040, Jyy=0.0034, Jzz=0.0068)
@@ -106,12 +110,11 @@ def test_without_an_accelerometer_the_velocity_is_differentiated(turn_csv: Path)
     assert max(rel.values()) < 5e-3, rel
 
 
-def test_a_log_of_a_flight_with_actuator_lags(fmu_path: Path, tmp_path: Path) -> None:
+def test_a_log_of_a_flight_with_actuator_lags(lags_csv: Path) -> None:
     """The columns a log reader gives (tailsitter_fmu.logs: no *_act, no FMU-only outputs; the actuators
     those acting on the airframe, as from ESC telemetry and servo feedback), of a flight with the FMU's
     actuator lags: continuous actuators with the propellers' spin-up torque."""
-    csv = _fly(fmu_path, tmp_path, "lags", "--set", "actuator_dynamics=1")
-    r = read_flight(csv)
+    r = read_flight(lags_csv)
     cols = {k: r[k] for k in LOG_COLUMNS}
     for a in ("omega1", "omega2", "delta1", "delta2"):
         cols[a] = r[f"{a}_act"]
@@ -180,27 +183,115 @@ def test_flight_columns_problems_are_named(turn_csv: Path, tmp_path: Path) -> No
     assert not out.exists()
 
 
-def test_bin_and_ulg_logs_go_through_the_log_readers(turn_csv: Path, tmp_path: Path, monkeypatch) -> None:
-    """Without tailsitter_fmu.logs: a clear error.  With it (a stand-in returning a log's columns), the
-    log is fitted like a CSV, with the mixer passed on."""
-    log = tmp_path / "flight.bin"
-    log.write_bytes(b"\x00")
-    monkeypatch.setitem(sys.modules, "tailsitter_fmu.logs", None)       # "import" fails
-    with pytest.raises(IdentificationError, match=r"reading \.bin logs needs the module tailsitter_fmu\.logs"):
-        read_flight(log)
-    r = read_flight(turn_csv)
-    seen = {}
+@pytest.fixture(scope="module")
+def lags_csv(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The turn flown by the perturbed vehicle with the FMU's actuator lags (actuator_dynamics = 1)."""
+    return _fly(fmu_path, tmp_path_factory.mktemp("lags"), "lags", "--set", "actuator_dynamics=1")
 
-    def read_log(path, mixer=None):
-        seen["call"] = (Path(path), mixer)
-        return {k: r[k] for k in r}
 
-    monkeypatch.setitem(sys.modules, "tailsitter_fmu.logs", types.SimpleNamespace(read_log=read_log))
-    cols = read_flight(log, mixer="sitl")
-    assert seen["call"] == (log, "sitl") and set(cols) == set(r)
-    ulg = tmp_path / "flight.ulg"
-    ulg.write_bytes(b"\x00")
+SWAPPED_MAP = "[omega1]\nmotor = 2\nomega_at_max = 850.0\ndirection = -1\n[omega2]\nmotor = 1\nomega_at_max = 850.0\n" \
+              "direction = 1\n[delta1]\nservo = 1\ndeflection = 0.5\nsign = 1\n[delta2]\nservo = 2\n" \
+              "deflection = 0.5\nsign = 1\n"
+# |estimate / truth - 1| from the PX4 log of the lags flight (measured: 3 to 14 times below each bound)
+PX4_TOL = dict(Cd0=1e-3, Cy0=1e-3, Cla=2e-2, ac_offset=1e-2, xi_f=3e-2, kf=1e-3, xi_m=2e-3, km=5e-2, phi_mw_p=5e-2,
+               phi_mw_r=1e-3, Jxx=4e-2, Jyy=2e-3, Jzz=2e-3)
+
+
+def _px4_log(lags_csv: Path, path: Path, topics=None, swapped: bool = False, params=None,
+             disarmed: bool = False) -> Path:
+    """The flight as a PX4 tail sitter logs it (tests/ulog_writer.py): one sample in 25 lost (uneven
+    times), the attitude and the position at half the rate (50 Hz); as actuator commands the actuators
+    acting on the airframe (as ESC telemetry and servo feedback give them), the motors on the outputs
+    of SWAPPED_MAP if ``swapped``; ``disarmed``: the whole log disarmed (on the ground)."""
+    from ulog_writer import TOPICS, tailsitter_samples, write_ulog
+
+    fw = dict(read_flight(lags_csv))
+    for a in ("omega1", "omega2", "delta1", "delta2"):
+        fw[a] = fw[f"{a}_act"]
+    if swapped:     # motor 1 right, motor 2 left: the default map reads them the wrong way round
+        fw["omega1"], fw["omega2"] = -fw["omega2"], -fw["omega1"]
+    n = fw["time"].size
+    logged = np.ones(n, dtype=bool)
+    logged[np.random.default_rng(20).choice(np.arange(5, n - 5), n // 25, replace=False)] = False
+    samples, _ = tailsitter_samples(fw, 30_000_000, logged=logged, attitude_every=2)
+    if disarmed:
+        samples["vehicle_status"] = [dict(m, arming_state=1) for m in samples["vehicle_status"]]
+    return write_ulog(path, topics or TOPICS, samples, info={"sys_name": "PX4"}, params=params or {"VT_TYPE": 0},
+                      start_us=29_000_000)
+
+
+def test_a_px4_log_is_identified_back(lags_csv: Path, tmp_path: Path) -> None:
+    """``identify flight x.ulg``: a real file through pyulog and the log reader, resampled from its uneven
+    time base (one sample in 25 lost) onto its median 100 Hz, the attitude interpolated from 50 Hz: the
+    perturbed vehicle back within PX4_TOL (measured: the force side to 1e-4 but the lift's Cla, xi_f
+    1e-2 from the attitude's interpolation, the moment side to 2e-2), bounds that the MAVion's values
+    would fail; the pitch damping, which the turn hardly excites, is not checked (14 %: 8.8 % of it the
+    actuator lags at 10 ms samples).  With the motors on swapped outputs the default map makes the fit
+    fail; ``--mixer`` with the airframe's map reads the same flight, estimate for estimate."""
+    ulg = _px4_log(lags_csv, tmp_path / "turn.ulg")
     out = tmp_path / "v.toml"
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        rc = main(["identify", "flight", str(ulg), "--out", str(out)])
+    assert rc == 0, text.getvalue()
+    got = load_parameter_file(out)
+    rel = _rel(got, PX4_TOL)
+    assert all(rel[k] < PX4_TOL[k] for k in PX4_TOL), rel
+    default = with_overrides(None, {})
+    assert all(abs(default[k] / PERTURBED[k] - 1.0) > PX4_TOL[k] for k in PX4_TOL)   # the start would fail them
+    report = out.with_suffix(".report.txt").read_text()
+    assert re.search(r"resampled from 20\d\d samples \(steps 10 to [23]0 ms\) onto 21\d\d at 100 Hz: linear, the "
+                     r"quaternion renormalised, phase, mode, armed held", report), report
+    assert "actuators taken as continuous samples acting at once" in report
+    assert "names no low-pass filter of its IMU columns" in report
+    swapped = _px4_log(lags_csv, tmp_path / "swapped.ulg", swapped=True)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        assert main(["identify", "flight", str(swapped), "--out", str(tmp_path / "wrong.toml")]) == 2
+    assert err.getvalue().startswith("error: ") and not (tmp_path / "wrong.toml").exists()
+    (tmp_path / "map.toml").write_text(SWAPPED_MAP)
     with contextlib.redirect_stdout(io.StringIO()):
-        assert main(["identify", "flight", str(ulg), "--out", str(out)]) == 0
-    assert max(_rel(load_parameter_file(out), FORCE_SIDE).values()) < 1e-9
+        assert main(["identify", "flight", str(swapped), "--mixer", str(tmp_path / "map.toml"), "--out",
+                     str(tmp_path / "mixed.toml")]) == 0
+    again = load_parameter_file(tmp_path / "mixed.toml")
+    assert all(again[k] == pytest.approx(got[k], rel=1e-12) for k in PX4_TOL)
+
+
+def test_a_px4_log_s_gyro_filter_delays_its_rates(lags_csv: Path, tmp_path: Path) -> None:
+    """PX4 low-passes vehicle_angular_velocity at IMU_GYRO_CUTOFF (a second-order Butterworth), not the
+    accelerometer of sensor_combined: the log's rates are read sqrt(2) / (2 pi 30 Hz) = 7.50 ms later."""
+    from tailsitter_fmu.identify.resample import lowpass_delay
+    from tailsitter_fmu.logs import read_log_info
+
+    ulg = _px4_log(lags_csv, tmp_path / "cut.ulg", params={"VT_TYPE": 0, "IMU_GYRO_CUTOFF": 30.0})
+    raw, info = read_log_info(ulg)
+    assert info.kind == "ulg" and info.lowpass_hz == {"p": 30.0, "q": 30.0, "r": 30.0}
+    cols = read_flight(ulg)
+    assert "p, q, r read 7.5 ms later: the delay of the autopilot's low-pass filter before it logged them" in cols.notes
+    g, d = cols["time"], lowpass_delay(30.0)
+    assert d == pytest.approx(0.0075026, rel=1e-4) and g[-1] + d <= raw["time"][-1]
+    np.testing.assert_allclose(cols["q"], np.interp(g + d, raw["time"], raw["q"]), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(cols["accel_z"], np.interp(g, raw["time"], raw["accel_z"]), rtol=1e-12, atol=1e-15)
+
+
+def test_log_problems_are_named(lags_csv: Path, tmp_path: Path) -> None:
+    """A log without what the fit needs, a mixer for a CSV, a bad mixer file: one line, exit 2, nothing
+    written."""
+    from ulog_writer import TOPICS
+
+    out = tmp_path / "v.toml"
+    cases = [
+        ([str(_px4_log(lags_csv, tmp_path / "noact.ulg", topics=[t for t in TOPICS if t.name not in (
+            "actuator_motors", "actuator_servos")]))], "the actuator commands are not in the log"),
+        ([str(lags_csv), "--mixer", str(tmp_path / "m.toml")], "a CSV has the inputs as columns already"),
+        ([str(_px4_log(lags_csv, tmp_path / "ok.ulg")), "--mixer", str(tmp_path / "missing.toml")], "missing.toml"),
+        ([str(_px4_log(lags_csv, tmp_path / "disarmed.ulg", disarmed=True))], "only 0 samples in the air"),
+        ([str(lags_csv), "--rate", "0"], "rate 0 Hz must be a positive number"),
+    ]
+    for argv, words in cases:
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            assert main(["identify", "flight", *argv, "--out", str(out)]) == 2, argv
+        assert words in err.getvalue() and err.getvalue().startswith("error: "), err.getvalue()
+        assert len(err.getvalue().strip().splitlines()) == 1
+        assert not out.exists()

@@ -52,6 +52,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     fl.add_argument("--to", dest="t1", type=float, metavar="S", help="use the samples up to this time")
     fl.add_argument("--filter-window", type=float, default=None, metavar="S",
                     help="Savitzky-Golay window of the filter (default 0.05 s, at least 5 samples)")
+    fl.add_argument("--rate", type=float, default=None, metavar="HZ",
+                    help="resample every LOG onto this rate (default: a log at the median rate of its IMU samples, "
+                    "a CSV at its own samples unless they are uneven)")
+    fl.add_argument("--mixer", metavar="FILE", help="how a log's servo outputs become omega1 omega2 delta1 delta2: "
+                    "for a .bin the SITL bridge's mixer TOML (docs/sitl.md), for a .ulg the PX4 actuator map "
+                    "(docs/logs.md); default the MAVion's")
     return p
 
 
@@ -94,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
             from ..identify.flight_data import DEFAULT_WINDOW, read_flight
 
             window = DEFAULT_WINDOW if args.filter_window is None else args.filter_window
-            flights = [read_flight(p) for p in args.logs]
+            flights = [read_flight(p, mixer=args.mixer, rate=args.rate) for p in args.logs]
             res = mod.identify(flights, params, fix=args.fix, free=args.free, window=window, t0=args.t0,
                                t1=args.t1, margin=margin, sources=list(args.logs))
             header = [f"identified by: tailsitter-fmu identify flight {' '.join(args.logs)}", f"given values: {src}"]

@@ -22,7 +22,12 @@ command (the scenario runner sets the inputs, then records), or the previous row
 angular acceleration on an interval is then the trapezoid of its values at the interval's two ends
 with the interval's own input (the right limit at its start, the left limit at its end), and the
 specific force is modelled with the inputs of the row's outputs.  A log's actuators and wind are
-taken as continuous samples.
+taken as continuous samples: its commands act at once, or, with the given ``actuator_dynamics = 1``,
+through the FMU's actuator model (log_model.py); without ``ground_force`` the samples on the ground
+are told by the log's phase and by the vehicle at rest on less thrust than its weight (log_model.py).
+
+**Logs** (:func:`read_flight`) are resampled onto one uniform grid (resample.py), their IMU columns
+advanced by the delay of the autopilot's low-pass filter.
 """
 
 from __future__ import annotations
@@ -34,8 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from . import log_model
 from .catalog import IdentificationError
 from .regressors import Flow
+from .resample import FlightColumns, evenly_spaced, lowpass_delay, resample
 
 ACTUATORS = ("omega1", "omega2", "delta1", "delta2")
 WIND = ("wind_n", "wind_e", "wind_d")
@@ -130,13 +137,17 @@ def _stack(cols: Mapping[str, np.ndarray], names: tuple[str, ...] | list[str]) -
     return np.stack([_col(cols, n) for n in names], axis=1)
 
 
-def _limits(cols: Mapping[str, np.ndarray],
-            params: Mapping[str, float]) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+def _limits(cols: Mapping[str, np.ndarray], params: Mapping[str, float],
+            h: float) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
     """(kind, actuators acting in the row's outputs, left limits, right limits); kind: "runner",
     "simulate" (inputs held over each step, recorded after / before they were set), "lags" (a
-    project's result with actuator dynamics) or "log" (continuous samples)."""
+    project's result with actuator dynamics), "log" (continuous samples acting at once) or "log-lags"
+    (continuous commands through the given actuator dynamics)."""
     cmd = _stack(cols, ACTUATORS)
     if not all(f"{a}_act" in cols for a in ACTUATORS):
+        if int(params.get("actuator_dynamics", 0)) == 1:
+            act = log_model.acting(cmd, h, params)
+            return "log-lags", act, act, act
         return "log", cmd, cmd, cmd
     act = _stack(cols, [f"{a}_act" for a in ACTUATORS])
     lim = np.array([params["omega_max"]] * 2 + [params["delta_max"]] * 2)
@@ -154,8 +165,13 @@ KIND_NOTES = {
     "runner": "inputs held over each step (the rows recorded after the inputs were set): moment trapezoid per step",
     "simulate": "inputs held over each step (the rows recorded before the inputs were set): moment trapezoid per step",
     "lags": "actuators with dynamics (the lag states *_act, continuous), with the propellers' spin-up torque",
-    "log": "actuators taken as continuous samples, with the propellers' spin-up torque",
+    "log": "actuators taken as continuous samples acting at once (the given actuator_dynamics = 0; a vehicle with "
+           "lags: --set actuator_dynamics=1 and its tau_omega, tau_delta, delta_rate_max)",
+    "log-lags": "actuators: the logged commands through the given actuator dynamics (tau_omega {tau_omega:g} s, "
+                "tau_delta {tau_delta:g} s, elevon rate limit {delta_rate_max:g} rad/s), with the propellers' "
+                "spin-up torque",
 }
+LOG_KINDS = ("log", "log-lags")
 
 
 def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_s: float = DEFAULT_WINDOW,
@@ -169,8 +185,9 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     n = t.size
     if n < 20:
         raise IdentificationError(f"{source}: {n} samples are too few for a flight fit")
-    used = REQUIRED + tuple(c for c in ("vel_n", "vel_e", "vel_d", "u", "v", "w", "accel_x", "accel_y", "accel_z")
-                            + WIND + ("airspeed", "ground_force") + tuple(f"{a}_act" for a in ACTUATORS) if c in cols)
+    optional = (("vel_n", "vel_e", "vel_d", "u", "v", "w", "accel_x", "accel_y", "accel_z") + WIND
+                + ("airspeed", "ground_force", "phase") + tuple(f"{a}_act" for a in ACTUATORS))
+    used = REQUIRED + tuple(c for c in optional if c in cols)
     for name in used:
         x = _col(cols, name)
         if x.shape != t.shape:
@@ -184,14 +201,15 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     if not h > 0.0 or np.any(dt <= 0.0):
         raise IdentificationError(f"{source}: time must increase strictly (it does not at t = "
                                   f"{t[1 + int(np.argmin(dt))]:g} s)")
-    if np.max(np.abs(dt - h)) > 1e-6 * h:
+    if not evenly_spaced(t):
         raise IdentificationError(f"{source}: the samples are not evenly spaced (steps from {dt.min():g} to "
-                                  f"{dt.max():g} s); resample them onto one rate first")
+                                  f"{dt.max():g} s); resample them onto one rate first (identify.resample)")
     window = max(5, int(round(window_s / h)) | 1)
     if window >= n // 2:
         raise IdentificationError(f"{source}: a filter window of {window} samples needs a longer flight")
     D, S, K = filters(window, h)
     notes = [f"filter: Savitzky-Golay, order {ORDER}, {window} samples ({window * h:.4g} s)"]
+    notes += [f"{source}: {n}" for n in getattr(cols, "notes", ())]
     R = rotation(_stack(cols, ("quat_w", "quat_x", "quat_y", "quat_z")))
     om = _stack(cols, ("p", "q", "r"))
     if all(c in cols for c in ("vel_n", "vel_e", "vel_d")):
@@ -200,18 +218,19 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
         vel = np.einsum("kij,kj->ki", R, _stack(cols, ("u", "v", "w")))
     else:
         raise IdentificationError(f"{source}: no velocity (vel_n, vel_e, vel_d or u, v, w)")
-    kind, out_u, u_minus, u_plus = _limits(cols, params)
-    notes.append(KIND_NOTES[kind])
+    kind, out_u, u_minus, u_plus = _limits(cols, params, h)
+    notes.append(KIND_NOTES[kind].format(**{k: params.get(k, math.nan) for k in
+                                            ("tau_omega", "tau_delta", "delta_rate_max")}))
     if all(c in cols for c in WIND):
         wind = _stack(cols, WIND)
         wprev = np.vstack([wind[:1], wind[:-1]])
         wind_out = wprev if kind == "simulate" else wind
-        if kind != "log" and "airspeed" in cols and np.any(wind != wprev):   # the airspeed output tells
+        if kind not in LOG_KINDS and "airspeed" in cols and np.any(wind != wprev):   # the airspeed output tells
             def err(wd: np.ndarray) -> float:
                 va = np.einsum("kji,kj->ki", R, vel - wd)
                 return np.max(np.abs(np.linalg.norm(va, axis=1) - _col(cols, "airspeed")))
             wind_out = wind if err(wind) <= err(wprev) else wprev
-        wind_minus, wind_plus = (wind, wind) if kind == "log" else (wprev, wind)
+        wind_minus, wind_plus = (wind, wind) if kind in LOG_KINDS else (wprev, wind)
     else:
         wind = wind_out = wind_minus = wind_plus = np.zeros((n, 3))
         notes.append("no wind columns: the air velocity is the inertial velocity (a wind would bias the estimates)")
@@ -219,7 +238,7 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     def flow(u: np.ndarray, wd: np.ndarray, rate: np.ndarray | None) -> Flow:
         return Flow(np.einsum("kji,kj->ki", R, vel - wd), om, u[:, :2].copy(), u[:, 2:].copy(), rate)
 
-    rate = apply(D, out_u[:, :2]) if kind in ("lags", "log") else None
+    rate = apply(D, out_u[:, :2]) if kind in ("lags",) + LOG_KINDS else None
     if all(c in cols for c in ("accel_x", "accel_y", "accel_z")):
         acc = _stack(cols, ("accel_x", "accel_y", "accel_z"))
         r_imu = np.array([params.get("imu_x", 0.0), params.get("imu_y", 0.0), params.get("imu_z", 0.0)])
@@ -240,9 +259,15 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
         valid &= t <= t1
     if "ground_force" in cols:
         touching = _col(cols, "ground_force") > 0.0
+        how = "on or near the ground"
+    else:
+        touching = log_model.on_ground(cols, out_u[:, :2], vel, h, params)
+        how = (f"on the ground (the log's ground phase, or at rest on less than {log_model.REST_THRUST:.0%} of the "
+               f"weight in thrust) or within {log_model.GROUND_MARGIN:g} s of it")
+    if touching.any():
         near = np.convolve(touching.astype(float), np.ones(window), mode="same") > 0.0
         if np.any(near & valid):
-            notes.append(f"{int(np.count_nonzero(near & valid))} samples on or near the ground left out")
+            notes.append(f"{int(np.count_nonzero(near & valid))} samples {how} left out")
         valid &= ~near
     if np.count_nonzero(valid) < 20:
         raise IdentificationError(f"{source}: only {int(np.count_nonzero(valid))} samples in the air within the "
@@ -255,10 +280,13 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
                          not all(c in cols for c in ("accel_x", "accel_y", "accel_z")))
 
 
-def read_flight(path: str | Path, mixer: object = None) -> dict[str, np.ndarray]:
-    """The columns of a flight file: a CSV (a result of this project, or any CSV with its column names)
-    read here; an ArduPilot ``.bin`` or a PX4 ``.ulg`` log through ``tailsitter_fmu.logs.read_log``
-    (``mixer``: its actuator mapping, None for its default)."""
+def read_flight(path: str | Path, mixer: object = None, rate: float | None = None) -> FlightColumns:
+    """The columns of a flight file on a uniform time grid: a CSV (a result of this project, or any CSV
+    with its column names) read here, used at its own samples when they are evenly spaced and ``rate``
+    is None, else resampled; an ArduPilot ``.bin`` or a PX4 ``.ulg`` log through
+    ``tailsitter_fmu.logs.read_log_info`` (``mixer``: its actuator mapping, a file or None for the
+    MAVion's), resampled onto ``rate`` (None: the median rate of its IMU samples) with its IMU
+    columns advanced by the delay of the autopilot's low-pass filter (resample.py)."""
     p = Path(path)
     suffix = p.suffix.lower()
     if not p.is_file():
@@ -266,24 +294,30 @@ def read_flight(path: str | Path, mixer: object = None) -> dict[str, np.ndarray]
     if suffix == ".csv":
         from ..simulation import read_result
 
+        if mixer is not None:
+            raise IdentificationError(f"{str(p)!r}: a mixer turns a log's servo outputs into the FMU's inputs; a "
+                                      "CSV has the inputs as columns already (the mixer is for .bin and .ulg logs)")
         try:
             r = read_result(p)
         except (ValueError, OSError, IndexError) as e:
             raise IdentificationError(f"cannot read the CSV {str(p)!r}: {e}") from None
         if r.dtype.names is None or r.ndim != 1:
             raise IdentificationError(f"{str(p)!r} is not a CSV with a header row and columns")
-        return {n: np.asarray(r[n], dtype=float) for n in r.dtype.names}
+        cols = {n: np.asarray(r[n], dtype=float) for n in r.dtype.names}
+        if "time" in cols and (rate is not None or not evenly_spaced(cols["time"])):
+            return resample(cols, rate, source=str(p))
+        return FlightColumns(cols)
     if suffix in (".bin", ".ulg"):
+        from ..logs import read_log_info
+
         try:
-            from ..logs import read_log   # the log readers (another package of this project)
-        except ImportError as e:
-            raise IdentificationError(f"{str(p)!r}: reading {suffix} logs needs the module tailsitter_fmu.logs, "
-                                      f"which cannot be imported here ({e}); convert the log to a CSV with the "
-                                      "FMU's column names, or install a tailsitter-fmu that has it") from None
-        try:
-            cols = read_log(p, mixer=mixer)
+            cols, info = read_log_info(p, mixer=mixer)
         except (ValueError, OSError) as e:
             raise IdentificationError(f"cannot read the log {str(p)!r}: {e}") from None
-        return {k: np.asarray(v, dtype=float) for k, v in cols.items() if np.asarray(v).dtype.kind in "fiub"}
+        delays = {c: lowpass_delay(hz) for c, hz in info.lowpass_hz.items()}
+        out = resample(cols, rate, delays, source=str(p))
+        if not delays:
+            out.notes += ("the log names no low-pass filter of its IMU columns: they are taken as undelayed",)
+        return out
     raise IdentificationError(f"flight log {str(p)!r}: unknown kind {suffix or '(no suffix)'!r} (a .csv result, "
                               "an ArduPilot .bin or a PX4 .ulg)")

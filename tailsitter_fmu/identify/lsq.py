@@ -175,7 +175,13 @@ def _eq_gn(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, ac
         d = np.sqrt(np.einsum("ij,ij->j", J, J))
         d = np.where(d > 0.0, d, 1.0)
         K = np.block([[(J / d).T @ (J / d), (A / d).T], [A / d, np.zeros((m, m))]])
-        sol = np.linalg.solve(K, np.concatenate([(J / d).T @ r, -h]))
+        try:
+            sol = np.linalg.solve(K, np.concatenate([(J / d).T @ r, -h]))
+        except np.linalg.LinAlgError:
+            raise IdentificationError(
+                "the fit under the positive-definiteness and bound constraints is degenerate (the active "
+                f"constraints {', '.join(c.name for c in active)} leave no step); the data do not fit the model "
+                "near the given values: check them and the log (its actuators, the time range)") from None
         step, mu = sol[:p] / d, sol[p:]
         theta = theta + step * scales
         if np.max(np.abs(step)) < 1e-12:
