@@ -226,8 +226,9 @@ def test_a_px4_log_is_identified_back(lags_csv: Path, tmp_path: Path) -> None:
     perturbed vehicle back within PX4_TOL (measured: the force side to 1e-4 but the lift's Cla, xi_f
     1e-2 from the attitude's interpolation, the moment side to 2e-2), bounds that the MAVion's values
     would fail; the pitch damping, which the turn hardly excites, is not checked (14 %: 8.8 % of it the
-    actuator lags at 10 ms samples).  With the motors on swapped outputs the default map makes the fit
-    fail; ``--mixer`` with the airframe's map reads the same flight, estimate for estimate."""
+    actuator lags at 10 ms samples).  With the motors on swapped outputs the default map reads the right
+    propeller as the left; ``--mixer`` with the airframe's map reads the same flight, estimate for
+    estimate."""
     ulg = _px4_log(lags_csv, tmp_path / "turn.ulg")
     out = tmp_path / "v.toml"
     text = io.StringIO()
@@ -245,10 +246,9 @@ def test_a_px4_log_is_identified_back(lags_csv: Path, tmp_path: Path) -> None:
     assert "actuators taken as continuous samples acting at once" in report
     assert "names no low-pass filter of its IMU columns" in report
     swapped = _px4_log(lags_csv, tmp_path / "swapped.ulg", swapped=True)
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        assert main(["identify", "flight", str(swapped), "--out", str(tmp_path / "wrong.toml")]) == 2
-    assert err.getvalue().startswith("error: ") and not (tmp_path / "wrong.toml").exists()
+    wrong, right = read_flight(swapped), read_flight(ulg)
+    np.testing.assert_allclose(wrong["omega1"], -right["omega2"], rtol=1e-6)    # the right propeller as the left
+    assert np.max(np.abs(wrong["omega1"] - right["omega1"])) > 10.0                 # rad/s: they differ in the turn
     (tmp_path / "map.toml").write_text(SWAPPED_MAP)
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(["identify", "flight", str(swapped), "--mixer", str(tmp_path / "map.toml"), "--out",
