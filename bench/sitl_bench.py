@@ -78,9 +78,12 @@ def _ardupilot(work: Path) -> ArduPilot:
     return ap
 
 
-def null_backend(seconds: float, exe: Path, work: Path) -> dict:
+SPIN_US = 200   # the spinning variants: non-blocking reads for up to 200 us before sleeping
+
+
+def null_backend(seconds: float, exe: Path, work: Path, spin_us: int = 0) -> dict:
     tcp, udp = ports(INSTANCE)
-    proc = subprocess.Popen([str(exe), str(udp), str(seconds)], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([str(exe), str(udp), str(seconds), str(spin_us)], stdout=subprocess.PIPE, text=True)
     ap = _ardupilot(work)
     stop = threading.Event()
     th = threading.Thread(target=_gcs, args=(tcp, stop), daemon=True)
@@ -129,10 +132,11 @@ def python_backend(seconds: float, work: Path) -> dict:
     return {"packets_per_s": n / wall, "rtf": seconds / wall}
 
 
-def bridge_backend(seconds: float, work: Path, fmu_unpacked, lib: Path) -> dict:
+def bridge_backend(seconds: float, work: Path, fmu_unpacked, lib: Path, spin_us: int = 0) -> dict:
     tcp, udp = ports(INSTANCE)
     cfg = flight.Config(fmu=Path(fmu_unpacked.path), loop_library=lib)
-    b = Bridge(fmu_unpacked, lib, load_mixer(), flight.start_values(cfg), wind_table(Environment()), port=udp)
+    b = Bridge(fmu_unpacked, lib, load_mixer(), flight.start_values(cfg), wind_table(Environment()), port=udp,
+               spin_us=spin_us)
     session = Session(b, lambda: None)
     ap = _ardupilot(work)
     stop = threading.Event()
@@ -176,7 +180,7 @@ def main() -> int:
     lib = loop_library()
     fmu = default_fmu()
     u = unpack(fmu)
-    runs: dict[str, list[dict]] = {"null": [], "python": [], "bridge": []}
+    runs: dict[str, list[dict]] = {"null": [], "null_spin": [], "python": [], "bridge": [], "bridge_spin": []}
     with tempfile.TemporaryDirectory(prefix="sitl-bench-") as tmp:
         tmp = Path(tmp)
         exe = tmp / "sitl_null"
@@ -185,21 +189,23 @@ def main() -> int:
         for k in range(args.repeats):
             for name in runs:
                 work = tmp / f"{name}{k}"
-                r = (null_backend(args.seconds, exe, work) if name == "null" else
+                spin = SPIN_US if name.endswith("_spin") else 0
+                r = (null_backend(args.seconds, exe, work, spin) if name.startswith("null") else
                      python_backend(args.seconds, work) if name == "python" else
-                     bridge_backend(args.seconds, work, u, lib))
+                     bridge_backend(args.seconds, work, u, lib, spin))
                 runs[name].append(r)
-                print(f"{name:7s} {r['packets_per_s']:8.0f} packets/s  {r['rtf']:6.2f} x real time"
+                print(f"{name:11s} {r['packets_per_s']:8.0f} packets/s  {r['rtf']:6.2f} x real time"
                       + (f"  bridge {r['busy_us_per_frame']:.1f} us/frame (FMU {r['fmu_us_per_frame']:.1f}, JSON "
                          f"{r['json_us_per_frame']:.1f}, sendto {r['send_us_per_frame']:.1f}) = "
                          f"{100 * r['busy_of_frame_period']:.1f} % of the frame period, {100 * r['busy_of_wall']:.1f} % "
                          "of the wall time"
-                         if name == "bridge" else ""), flush=True)
+                         if name.startswith("bridge") else ""), flush=True)
         m = mission(tmp, lib, fmu)
     u.close()
     med = {n: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for n, rs in runs.items()}
     result = {"seconds": args.seconds, "repeats": args.repeats, "physics_rate_hz": RATE, "runs": runs, "median": med,
               "bridge_over_null_rtf": med["bridge"]["rtf"] / med["null"]["rtf"],
+              "bridge_spin_over_null_spin_rtf": med["bridge_spin"]["rtf"] / med["null_spin"]["rtf"],
               "bridge_over_python_rtf": med["bridge"]["rtf"] / med["python"]["rtf"], "mission": m,
               "load_average": os.getloadavg()}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,8 @@
  * along the nose, pitch 90 deg) and the packet's physics time.  What ArduPlane achieves against it is the
  * speed limit of ArduPlane itself on this machine; the FMU bridge is measured against it.
  *
- *     sitl_null PORT SECONDS      (serves until the physics time reaches SECONDS, prints packets/s) */
+ *     sitl_null PORT SECONDS [SPIN_US]   (serves until the physics time reaches SECONDS, prints packets/s;
+ *                                         SPIN_US: spin on non-blocking reads that long before blocking) */
 #define _POSIX_C_SOURCE 200809L
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -11,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <errno.h>
 #include <sys/socket.h>
 #include <time.h>
 
@@ -21,12 +23,13 @@ static double now(void) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 3) {
-        fprintf(stderr, "usage: sitl_null PORT SECONDS\n");
+    if (argc != 3 && argc != 4) {
+        fprintf(stderr, "usage: sitl_null PORT SECONDS [SPIN_US]\n");
         return 2;
     }
     int port = atoi(argv[1]);
     double until = atof(argv[2]);
+    double spin = argc == 4 ? atof(argv[3]) * 1e-6 : 0.0;
     int s = socket(AF_INET, SOCK_DGRAM, 0);
     struct sockaddr_in a;
     memset(&a, 0, sizeof a);
@@ -46,7 +49,12 @@ int main(int argc, char **argv) {
     while (t < until) {
         struct sockaddr_storage peer;
         socklen_t len = sizeof peer;
-        ssize_t n = recvfrom(s, buf, sizeof buf, 0, (struct sockaddr *)&peer, &len);
+        ssize_t n = -1;
+        double t_spin = spin > 0 ? now() + spin : 0.0;
+        while (spin > 0 && (n = recvfrom(s, buf, sizeof buf, MSG_DONTWAIT, (struct sockaddr *)&peer, &len)) < 0 &&
+               (errno == EAGAIN || errno == EWOULDBLOCK) && now() < t_spin)
+            len = sizeof peer;
+        if (n < 0) n = recvfrom(s, buf, sizeof buf, 0, (struct sockaddr *)&peer, &len);
         if (n < 8) continue;
         unsigned rate = (unsigned)buf[2] | ((unsigned)buf[3] << 8);
         uint32_t count = (uint32_t)buf[4] | ((uint32_t)buf[5] << 8) | ((uint32_t)buf[6] << 16) | ((uint32_t)buf[7] << 24);

@@ -62,7 +62,7 @@ typedef socklen_t socklen_t_;
 #define TSS_SIZE32 (8 + 2 * 32)
 #define TSS_N_SENSORS 17
 #define TSS_N_INPUTS 7
-#define TSS_REPLY_MAX 640
+#define TSS_REPLY_MAX 640   /* >= 116 + 18 x 24 (format_reply) */
 
 /* tss_serve's results */
 enum { TSS_CHUNK_DONE = 0, TSS_TIMEOUT = 1, TSS_RESTARTED = 2, TSS_WALL = 3, TSS_ERROR = -1 };
@@ -84,6 +84,8 @@ typedef struct {
     const char *address; int port;
     /* recording: every rec_every-th frame, the n_rec values rec_vr (after time) into rec, rec_capacity rows */
     size_t n_rec; const unsigned *rec_vr; double *rec; size_t rec_capacity; int rec_every;
+    /* waiting for a packet: spin (non-blocking reads) for up to spin_us before sleeping in poll (POSIX) */
+    int spin_us;
 } TssConfig;
 
 typedef struct {
@@ -190,15 +192,66 @@ static int record(Bridge *b, size_t *rows) {
     return 0;
 }
 
+/* x in fixed notation with 9 decimals (what ArduPilot's atof and sscanf("%f") read; 1e-9 is finer than
+ * the float32 they read into, and than the double of its position): a few times faster than printf's
+ * %.9g, which was a quarter of the bridge's time per frame.  |x| >= 1e9 (no state of this model) falls
+ * back to %.9g.  Returns the characters written (at most 24). */
+static int put_number(char *p, double x) {
+    static const uint64_t E9 = 1000000000u;
+    if (!(fabs(x) < 1e9)) return snprintf(p, 25, "%.9g", x);
+    char *s = p;
+    if (x < 0) {
+        *p++ = '-';
+        x = -x;
+    }
+    uint64_t v = (uint64_t)(x * 1e9 + 0.5);   /* < 1e18 + 1 < 2^64 */
+    uint64_t ip = v / E9, fp = v % E9;
+    char digits[20];
+    int n = 0;
+    do {
+        digits[n++] = (char)('0' + (int)(ip % 10));
+        ip /= 10;
+    } while (ip);
+    while (n) *p++ = digits[--n];
+    *p++ = '.';
+    for (int i = 8; i >= 0; i--) {
+        p[i] = (char)('0' + (int)(fp % 10));
+        fp /= 10;
+    }
+    return (int)(p + 9 - s);
+}
+
+static char *put_text(char *p, const char *text) {
+    while (*text) *p++ = *text++;
+    return p;
+}
+
+static char *put_vector(char *p, const char *key, const double *v, int n) {
+    p = put_text(p, key);
+    *p++ = '[';
+    for (int i = 0; i < n; i++) {
+        if (i) *p++ = ',';
+        p += put_number(p, v[i]);
+    }
+    *p++ = ']';
+    return p;
+}
+
+/* {"timestamp":t,"imu":{"gyro":[..],"accel_body":[..]},"position":[..],"velocity":[..],"quaternion":[..],
+ *  "airspeed":a}\n -- 116 characters of keys, brackets and commas, 18 numbers of at most 24 */
 static int format_reply(Bridge *b, const double *y) {
-    int n = snprintf(b->reply, sizeof b->reply,
-                     "{\"timestamp\":%.9f,\"imu\":{\"gyro\":[%.9g,%.9g,%.9g],\"accel_body\":[%.9g,%.9g,%.9g]},"
-                     "\"position\":[%.9g,%.9g,%.9g],\"velocity\":[%.9g,%.9g,%.9g],"
-                     "\"quaternion\":[%.9g,%.9g,%.9g,%.9g],\"airspeed\":%.9g}\n",
-                     b->st.t, y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11], y[12], y[13],
-                     y[14], y[15], y[16]);
-    if (n <= 0 || n >= (int)sizeof b->reply) return fail(b, "the JSON reply does not fit in %d bytes", TSS_REPLY_MAX);
-    b->reply_len = n;
+    char *p = b->reply;
+    p = put_text(p, "{\"timestamp\":");
+    p += put_number(p, b->st.t);
+    p = put_vector(p, ",\"imu\":{\"gyro\":", y, 3);
+    p = put_vector(p, ",\"accel_body\":", y + 3, 3);
+    p = put_vector(p, "},\"position\":", y + 6, 3);
+    p = put_vector(p, ",\"velocity\":", y + 9, 3);
+    p = put_vector(p, ",\"quaternion\":", y + 12, 4);
+    p = put_text(p, ",\"airspeed\":");
+    p += put_number(p, y[16]);
+    p = put_text(p, "}\n");
+    b->reply_len = (int)(p - b->reply);
     return 0;
 }
 
@@ -361,23 +414,27 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
     return b;
 }
 
-/* Serves packets until the FMU's time reaches t_until (TSS_CHUNK_DONE), no packet came for
- * timeout_s (TSS_TIMEOUT), ArduPilot restarted (TSS_RESTARTED, after serving the first frame),
- * wall_s of wall time passed (TSS_WALL), or an error (TSS_ERROR, st.error).  Recorded rows start at
- * the beginning of cfg.rec on every call (st.rec_rows). */
-LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wall_s, TssStatus *out) {
-    unsigned char buf[256];
-    size_t rows = 0;
-    int rc = TSS_CHUNK_DONE;
-    uint64_t start = now_ns();
-    uint64_t wall_end = start + (uint64_t)(wall_s > 0 ? wall_s * 1e9 : 0);
-    b->st.error[0] = '\0';
-    while (b->st.t < t_until - 1e-12) {
-        if (b->cfg.n_rec && rows >= b->cfg.rec_capacity) break;   /* the chunk's rows are full */
+/* Waits for the next packet (spinning first, cfg.spin_us) and reads it into buf: 0 with its size in *n, or
+ * TSS_TIMEOUT (nothing for timeout_s), TSS_WALL (wall_end, when not 0, passed), TSS_ERROR. */
+static int next_packet(Bridge *b, unsigned char *buf, size_t size, double timeout_s, uint64_t wall_end, int *n) {
+    for (;;) {
         uint64_t t0 = now_ns();
-        if (wall_s > 0 && t0 >= wall_end) { rc = TSS_WALL; break; }
+        if (wall_end && t0 >= wall_end) return TSS_WALL;
+        b->peer_len = (socklen_t_)sizeof b->peer;
+#ifndef _WIN32
+        /* ArduPilot answers within tens of microseconds: a thread still running when its packet arrives is
+         * not woken up through the scheduler (bench/README.md) */
+        if (b->cfg.spin_us > 0) {
+            uint64_t spin_end = t0 + (uint64_t)b->cfg.spin_us * 1000u;
+            do {
+                *n = (int)recvfrom(b->sock, (char *)buf, size, MSG_DONTWAIT, (struct sockaddr *)&b->peer,
+                                   &b->peer_len);
+                if (*n >= 0) return 0;
+            } while ((errno == EAGAIN || errno == EWOULDBLOCK) && now_ns() < spin_end);
+        }
+#endif
         double wait_s = timeout_s;
-        if (wall_s > 0 && (double)(wall_end - t0) * 1e-9 < wait_s) wait_s = (double)(wall_end - t0) * 1e-9;
+        if (wall_end && (double)(wall_end - t0) * 1e-9 < wait_s) wait_s = (double)(wall_end - t0) * 1e-9;
         int ms = (int)ceil(wait_s * 1000.0);
 #ifdef _WIN32
         WSAPOLLFD pfd = {b->sock, POLLRDNORM, 0};
@@ -387,21 +444,41 @@ LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wa
         int ready = poll(&pfd, 1, ms);
         if (ready < 0 && errno == EINTR) continue;
 #endif
-        if (ready < 0) { rc = fail(b, "waiting for ArduPilot's servo packets failed"); break; }
-        if (ready == 0) {
-            if (wall_s > 0 && now_ns() >= wall_end) { rc = TSS_WALL; break; }
-            rc = TSS_TIMEOUT;
+        if (ready < 0) return fail(b, "waiting for ArduPilot's servo packets failed");
+        if (ready == 0) return wall_end && now_ns() >= wall_end ? TSS_WALL : TSS_TIMEOUT;
+        b->peer_len = (socklen_t_)sizeof b->peer;
+        *n = (int)recvfrom(b->sock, (char *)buf, size, 0, (struct sockaddr *)&b->peer, &b->peer_len);
+        if (*n < 0) return fail(b, "receiving a servo packet failed");
+        return 0;
+    }
+}
+
+/* Serves packets until the FMU's time reaches t_until (TSS_CHUNK_DONE), no packet came for
+ * timeout_s (TSS_TIMEOUT), ArduPilot restarted (TSS_RESTARTED, after serving the first frame),
+ * wall_s of wall time passed (TSS_WALL), or an error (TSS_ERROR, st.error).  Recorded rows start at
+ * the beginning of cfg.rec on every call (st.rec_rows). */
+LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wall_s, TssStatus *out) {
+    unsigned char buf[256];
+    size_t rows = 0;
+    int rc = TSS_CHUNK_DONE;
+    uint64_t wall_end = wall_s > 0 ? now_ns() + (uint64_t)(wall_s * 1e9) : 0;
+    b->st.error[0] = '\0';
+    while (b->st.t < t_until - 1e-12) {
+        if (b->cfg.n_rec && rows >= b->cfg.rec_capacity) break;   /* the chunk's rows are full */
+        int n = 0;
+        int got = next_packet(b, buf, sizeof buf, timeout_s, wall_end, &n);
+        if (got != 0) {
+            rc = got;
             break;
         }
-        b->peer_len = (socklen_t_)sizeof b->peer;
-        int n = (int)recvfrom(b->sock, (char *)buf, sizeof buf, 0, (struct sockaddr *)&b->peer, &b->peer_len);
         uint64_t t1 = now_ns();
-        if (n < 0) { rc = fail(b, "receiving a servo packet failed"); break; }
         if (!b->st.packets++) describe_peer(b);
         int r = serve_packet(b, buf, n, &rows);
         b->st.busy_ns += now_ns() - t1;
-        if (r == TSS_ERROR) { rc = TSS_ERROR; break; }
-        if (r == TSS_RESTARTED) { rc = TSS_RESTARTED; break; }
+        if (r == TSS_ERROR || r == TSS_RESTARTED) {
+            rc = r;
+            break;
+        }
     }
     b->st.rec_rows = rows;
     if (out) *out = b->st;
