@@ -9,12 +9,17 @@ the same ArduPlane work for all), interleaved round-robin (A B C A B C) so that 
 machine's load hits them alike:
 
 * ``null``: bench/sitl_null.c, no model: one fixed JSON line per packet (ArduPlane's own limit here);
+* ``null_spin``: the same, spinning on non-blocking reads for up to 200 us before it sleeps, so that
+  ArduPlane's packet does not have to wake it through the scheduler (the cheapest backend there is; it
+  costs a core);
 * ``python``: a per-packet Python loop (recvfrom, json.dumps of a vehicle at rest, sendto), the loop the
   issue measured at 4,200-5,000 packets/s;
 * ``bridge``: the FMU bridge (fmu_src/sitl_bridge.c through sitl/session.py: the FMU stepped per packet,
   ground contact and actuators on, 100 Hz recording);
 
-then the whole shipped mission (take-off, transition, circuit, landing) through ``sitl.flight.run``.
+then the whole shipped mission (take-off, transition, circuit, landing) through ``sitl.flight.run``, with
+the bridge's share of the wall time and the bound it implies for any backend: ArduPlane, armed and
+flying (and logging), would go at most RTF / (1 - share) with a backend that cost nothing.
 Figures: packets per second and real-time factor (physics s / wall s from the first packet), the
 bridge's time per frame inside the C loop (packet received to reply sent, FMU step and recording
 included) against the 833 us frame period and against the wall time per frame, and the ratio of the
@@ -78,7 +83,7 @@ def _ardupilot(work: Path) -> ArduPilot:
     return ap
 
 
-SPIN_US = 200   # the spinning variants: non-blocking reads for up to 200 us before sleeping
+SPIN_US = 200   # null_spin: non-blocking reads for up to 200 us before sleeping (no scheduler wake-up)
 
 
 def null_backend(seconds: float, exe: Path, work: Path, spin_us: int = 0) -> dict:
@@ -132,11 +137,10 @@ def python_backend(seconds: float, work: Path) -> dict:
     return {"packets_per_s": n / wall, "rtf": seconds / wall}
 
 
-def bridge_backend(seconds: float, work: Path, fmu_unpacked, lib: Path, spin_us: int = 0) -> dict:
+def bridge_backend(seconds: float, work: Path, fmu_unpacked, lib: Path) -> dict:
     tcp, udp = ports(INSTANCE)
     cfg = flight.Config(fmu=Path(fmu_unpacked.path), loop_library=lib)
-    b = Bridge(fmu_unpacked, lib, load_mixer(), flight.start_values(cfg), wind_table(Environment()), port=udp,
-               spin_us=spin_us)
+    b = Bridge(fmu_unpacked, lib, load_mixer(), flight.start_values(cfg), wind_table(Environment()), port=udp)
     session = Session(b, lambda: None)
     ap = _ardupilot(work)
     stop = threading.Event()
@@ -165,10 +169,18 @@ def mission(work: Path, lib: Path, fmu: Path) -> dict:
     cfg = flight.Config(fmu=fmu, loop_library=lib, mission=flight.data_file("circuit.waypoints"), instance=INSTANCE,
                         speedup=1000.0, out=work / "mission.csv", say=lambda s: None)
     t0 = time.monotonic()
+    cpu0 = time.process_time()
     res = flight.run(cfg)
-    s = res.summary
+    cpu = time.process_time() - cpu0
+    s, b = res.summary, res.bridge
+    wall = s.sim_time / s.real_time_factor if s else float("nan")
     return {"rtf": s.real_time_factor if s else None, "sim_s": s.sim_time if s else None,
-            "wall_s": time.monotonic() - t0, "landed_upright": bool(s and s.landed_upright), "error": res.error}
+            "wall_s": time.monotonic() - t0, "landed_upright": bool(s and s.landed_upright), "error": res.error,
+            "busy_us_per_frame": b.busy_s / b.steps * 1e6, "busy_of_wall": b.busy_s / wall,
+            "fmu_us_per_frame": b.fmu_s / b.steps * 1e6, "send_us_per_frame": b.send_s / b.steps * 1e6,
+            "python_process_cpu_of_wall": cpu / (time.monotonic() - t0),
+            # a backend costing nothing would leave ArduPlane all the wall time the bridge takes
+            "rtf_bound_zero_cost_backend": s.real_time_factor / (1.0 - b.busy_s / wall) if s else None}
 
 
 def main() -> int:
@@ -180,7 +192,7 @@ def main() -> int:
     lib = loop_library()
     fmu = default_fmu()
     u = unpack(fmu)
-    runs: dict[str, list[dict]] = {"null": [], "null_spin": [], "python": [], "bridge": [], "bridge_spin": []}
+    runs: dict[str, list[dict]] = {"null": [], "null_spin": [], "python": [], "bridge": []}
     with tempfile.TemporaryDirectory(prefix="sitl-bench-") as tmp:
         tmp = Path(tmp)
         exe = tmp / "sitl_null"
@@ -192,7 +204,7 @@ def main() -> int:
                 spin = SPIN_US if name.endswith("_spin") else 0
                 r = (null_backend(args.seconds, exe, work, spin) if name.startswith("null") else
                      python_backend(args.seconds, work) if name == "python" else
-                     bridge_backend(args.seconds, work, u, lib, spin))
+                     bridge_backend(args.seconds, work, u, lib))
                 runs[name].append(r)
                 print(f"{name:11s} {r['packets_per_s']:8.0f} packets/s  {r['rtf']:6.2f} x real time"
                       + (f"  bridge {r['busy_us_per_frame']:.1f} us/frame (FMU {r['fmu_us_per_frame']:.1f}, JSON "
@@ -205,14 +217,16 @@ def main() -> int:
     med = {n: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for n, rs in runs.items()}
     result = {"seconds": args.seconds, "repeats": args.repeats, "physics_rate_hz": RATE, "runs": runs, "median": med,
               "bridge_over_null_rtf": med["bridge"]["rtf"] / med["null"]["rtf"],
-              "bridge_spin_over_null_spin_rtf": med["bridge_spin"]["rtf"] / med["null_spin"]["rtf"],
+              "bridge_over_null_spin_rtf": med["bridge"]["rtf"] / med["null_spin"]["rtf"],
               "bridge_over_python_rtf": med["bridge"]["rtf"] / med["python"]["rtf"], "mission": m,
               "load_average": os.getloadavg()}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     print(f"bridge / null real-time factor: {result['bridge_over_null_rtf']:.2f}; bridge / python: "
           f"{result['bridge_over_python_rtf']:.2f}; mission: {m['rtf']:.1f} x real time ({m['sim_s']:.0f} s simulated"
-          f" in {m['wall_s']:.0f} s, landed upright: {m['landed_upright']})")
+          f" in {m['wall_s']:.0f} s, landed upright: {m['landed_upright']}); the bridge {m['busy_us_per_frame']:.1f} us "
+          f"per frame, {100 * m['busy_of_wall']:.1f} % of the wall time (a zero-cost backend: at most "
+          f"{m['rtf_bound_zero_cost_backend']:.1f} x); this process {100 * m['python_process_cpu_of_wall']:.0f} % of a core")
     print(f"wrote {args.out}")
     return 0
 

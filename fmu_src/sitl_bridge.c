@@ -84,8 +84,6 @@ typedef struct {
     const char *address; int port;
     /* recording: every rec_every-th frame, the n_rec values rec_vr (after time) into rec, rec_capacity rows */
     size_t n_rec; const unsigned *rec_vr; double *rec; size_t rec_capacity; int rec_every;
-    /* waiting for a packet: spin (non-blocking reads) for up to spin_us before sleeping in poll (POSIX) */
-    int spin_us;
 } TssConfig;
 
 typedef struct {
@@ -414,25 +412,13 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
     return b;
 }
 
-/* Waits for the next packet (spinning first, cfg.spin_us) and reads it into buf: 0 with its size in *n, or
+/* Waits for the next packet and reads it into buf: 0 with its size in *n, or
  * TSS_TIMEOUT (nothing for timeout_s), TSS_WALL (wall_end, when not 0, passed), TSS_ERROR. */
 static int next_packet(Bridge *b, unsigned char *buf, size_t size, double timeout_s, uint64_t wall_end, int *n) {
     for (;;) {
         uint64_t t0 = now_ns();
         if (wall_end && t0 >= wall_end) return TSS_WALL;
         b->peer_len = (socklen_t_)sizeof b->peer;
-#ifndef _WIN32
-        /* ArduPilot answers within tens of microseconds: a thread still running when its packet arrives is
-         * not woken up through the scheduler (bench/README.md) */
-        if (b->cfg.spin_us > 0) {
-            uint64_t spin_end = t0 + (uint64_t)b->cfg.spin_us * 1000u;
-            do {
-                *n = (int)recvfrom(b->sock, (char *)buf, size, MSG_DONTWAIT, (struct sockaddr *)&b->peer,
-                                   &b->peer_len);
-                if (*n >= 0) return 0;
-            } while ((errno == EAGAIN || errno == EWOULDBLOCK) && now_ns() < spin_end);
-        }
-#endif
         double wait_s = timeout_s;
         if (wall_end && (double)(wall_end - t0) * 1e-9 < wait_s) wait_s = (double)(wall_end - t0) * 1e-9;
         int ms = (int)ceil(wait_s * 1000.0);

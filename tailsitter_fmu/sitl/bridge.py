@@ -62,7 +62,7 @@ class TssConfig(C.Structure):
         ("n_wind", C.c_size_t), ("wind_dt", D), ("wind", C.POINTER(D)),
         ("address", C.c_char_p), ("port", C.c_int),
         ("n_rec", C.c_size_t), ("rec_vr", C.POINTER(U)), ("rec", C.POINTER(D)), ("rec_capacity", C.c_size_t),
-        ("rec_every", C.c_int), ("spin_us", C.c_int),
+        ("rec_every", C.c_int),
     ]
 
 
@@ -135,7 +135,7 @@ class Bridge:
 
     def __init__(self, fmu: Unpacked, loop_library: Path, mixer: Mixer, start: Mapping[str, float],
                  wind: Wind, port: int = 9002, address: str = "127.0.0.1", record_every: int = 12,
-                 chunk_rows: int = 4096, spin_us: int = 0) -> None:
+                 chunk_rows: int = 4096) -> None:
         from ..flight.masters import binary
 
         self._lib = _library(loop_library)
@@ -166,7 +166,6 @@ class Bridge:
         cfg.n_rec, cfg.rec_vr = len(RECORDED), self._u([vr[k] for k in RECORDED])
         cfg.rec, cfg.rec_capacity = self.rows.ctypes.data_as(C.POINTER(D)), chunk_rows
         cfg.rec_every = max(1, int(record_every))
-        cfg.spin_us = max(0, int(spin_us))
         self._cfg = cfg
         err = C.create_string_buffer(768)
         self._h = self._lib.tss_open(C.byref(cfg), err, len(err))

@@ -28,7 +28,7 @@ from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
 from . import mission as missions
 from .ardupilot import ArduPilot, ArduPilotError, Home, find_binary, ports
-from .bridge import Bridge
+from .bridge import Bridge, Status
 from .environment import Environment, wind_table
 from .mavlink import Link, LinkError, VehicleState, mavlink
 from .mixer import Mixer, load_mixer
@@ -79,6 +79,7 @@ class Result:
     texts: list[tuple[float, str]]
     wall: float
     error: str | None = None
+    bridge: Status | None = None              # the bridge's counters at the end (packets, time per part)
 
 
 def _port_free(port: int, kind: int) -> bool:
@@ -242,6 +243,7 @@ def run(cfg: Config) -> Result:
     log: Path | None = None
     flight_wall = math.nan
     monitor: _Monitor | None = None
+    bridge_status: Status | None = None
     try:
         every = max(1, int(round(1200.0 / cfg.record_rate)))
         bridge = Bridge(u, cfg.loop_library, mixer, start, wind_table(cfg.environment), port=udp, record_every=every)
@@ -295,6 +297,7 @@ def run(cfg: Config) -> Result:
         if session is not None:
             session.stop()
         if bridge is not None:
+            bridge_status = bridge.status
             bridge.close()
         u.close()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
@@ -310,7 +313,7 @@ def run(cfg: Config) -> Result:
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
-    return Result(rows, summary, log, texts, wall, error)
+    return Result(rows, summary, log, texts, wall, error, bridge_status)
 
 
 def _why(e: Exception, ap: ArduPilot | None, session: Session | None) -> str:
