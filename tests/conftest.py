@@ -178,8 +178,9 @@ def mission_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory):
 # keep one worker busy after the others are done.  test_long_run (which needs the FMUs) first, so that
 # one worker builds them while the other runs the set-up and wheel tests, which do not need them.
 # Order only: no test depends on it.
-SLOW_FIRST = ("test_long_run.py", "test_install.py", "test_wheel.py", "test_platforms.py", "test_controller_fmu.py",
-              "test_closed_loop.py", "test_viewer_browser.py")
+SLOW_FIRST = ("test_long_run.py", "test_install.py", "test_wheel.py", "test_platforms.py", "test_sitl_flight.py",
+              "test_identify_sitl.py", "test_controller_fmu.py", "test_closed_loop.py", "test_logs.py",
+              "test_viewer_browser.py", "test_sitl_faults.py")
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
