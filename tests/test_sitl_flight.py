@@ -17,7 +17,7 @@ from sitl_support import instance
 from tailsitter_fmu.flight.phases import CODES
 from tailsitter_fmu.simulation import read_result
 from tailsitter_fmu.sitl.mixer import default_mixer_text
-from tailsitter_fmu.sitl.summary import tilt_deg
+from tailsitter_fmu.sitl.session import tilt_deg
 
 HOME_RADIUS = 3.0     # m: "within a few metres of home"
 MIN_CRUISE = 10.0     # m/s: the circuit is flown above this

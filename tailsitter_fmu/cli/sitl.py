@@ -142,7 +142,6 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(e)) from None
     mission = args.mission
     if mission == "circuit":
-        mission = None
         from ..sitl.flight import data_file
 
         mission = data_file("circuit.waypoints")

@@ -166,27 +166,16 @@ def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None
     say(f"t = {session.t:6.1f} s: mission of {len(items) - 1} items uploaded; AUTO, arming")
     link.set_mode("AUTO")
     link.arm()
-    flying = lambda s: s.armed  # noqa: E731
     t_end = session.t + cfg.time_limit
-    last_mode = None
-    while True:
+    while not link.wait(lambda s: not s.armed, "the vehicle to disarm", 1.0, wall_timeout=1.0, quiet=True):
         session.check()
-        st = link.state
-        if st.mode != last_mode:
-            last_mode = st.mode
-        if not st.armed:
-            _settle(session, LOG_FLUSH)
-            break
         if session.t > t_end:
             raise SitlError(f"the mission did not end within {cfg.time_limit:g} s (simulated): still armed in "
-                            f"{st.mode_name} at t = {session.t:.1f} s")
-        if not session.running and session.error is None and session.crash is None:
+                            f"{link.state.mode_name} at t = {session.t:.1f} s")
+        if not session.running:
             raise SitlError("the bridge stopped serving")
-        try:
-            link.wait(lambda s: not flying(s), "the vehicle to disarm", 1.0, wall_timeout=1.0)
-        except LinkError as e:
-            if "timed out" not in str(e):
-                raise
+    session.check()
+    _settle(session, LOG_FLUSH)
 
 
 MONITOR_PORT_OFFSET = 2   # SERIAL1 of SITL (tcp 5762 + 10 N): MAVLink, free while a ground station has SERIAL0

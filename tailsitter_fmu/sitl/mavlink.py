@@ -140,9 +140,10 @@ class Link:
             self._cond.notify_all()
 
     def wait(self, predicate: Callable[[VehicleState], bool], what: str, sim_timeout: float,
-             wall_timeout: float | None = None) -> None:
-        """Until ``predicate(state)``; LinkError naming ``what`` after ``sim_timeout`` simulated seconds,
-        ``wall_timeout`` wall seconds (default: as many as simulated, plus 30), or if ArduPilot stops."""
+             wall_timeout: float | None = None, quiet: bool = False) -> bool:
+        """Until ``predicate(state)`` (True); LinkError naming ``what`` after ``sim_timeout`` simulated
+        seconds or ``wall_timeout`` wall seconds (default: as many as simulated, plus 30) -- False instead
+        with ``quiet`` -- and LinkError if ArduPilot stops (or the guard raises)."""
         t_end = self.clock() + sim_timeout
         wall = sim_timeout + 30.0 if wall_timeout is None else wall_timeout
         wall_end = time.monotonic() + wall
@@ -153,11 +154,16 @@ class Link:
                 if self.guard is not None:
                     self.guard()
                 if self.clock() > t_end:
+                    if quiet:
+                        return False
                     raise LinkError(f"timed out after {sim_timeout:g} s (simulated) waiting for {what}"
                                     + self._last_texts())
                 if time.monotonic() > wall_end:
+                    if quiet:
+                        return False
                     raise LinkError(f"timed out after {wall:g} s (wall clock) waiting for {what}" + self._last_texts())
                 self._cond.wait(0.05)
+        return True
 
     def _last_texts(self, n: int = 4) -> str:
         texts = [t for _, t in self.state.texts[-n:]]

@@ -63,15 +63,20 @@ class Crash:
     reason: str
 
 
+def tilt_deg(rows: np.ndarray, ix: dict[str, int]) -> np.ndarray:
+    """The angle of the nose (b1) from the vertical, deg (0: standing on the tail): from the down
+    component of R e1, R the rotation of the quaternion."""
+    w, x, y, z = (rows[:, ix[f"quat_{c}"]] for c in "wxyz")
+    up = -2.0 * (x * z - w * y)
+    return np.degrees(np.arccos(np.clip(up, -1.0, 1.0)))
+
+
 def find_crash(rows: np.ndarray, ix: dict[str, int]) -> Crash | None:
     """The first sample where the vehicle touches the ground too fast or lies down (rows: RECORD_COLUMNS)."""
     on = rows[:, ix["ground_force"]] > 0
     if not on.any():
         return None
-    # the nose (b1) in NED: R e1 with R from the quaternion; its down component -> tilt from vertical
-    w, x, y, z = (rows[:, ix[f"quat_{c}"]] for c in "wxyz")
-    nose_down = 2.0 * (x * z - w * y)
-    tilt = np.degrees(np.arccos(np.clip(-nose_down, -1.0, 1.0)))
+    tilt = tilt_deg(rows, ix)
     speed = np.sqrt(sum(rows[:, ix[f"vel_{c}"]] ** 2 for c in "ned"))
     bad_tilt = on & (tilt > CRASH_TILT_DEG)
     bad_speed = on & (speed > CRASH_SPEED)

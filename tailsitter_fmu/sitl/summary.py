@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..flight.phases import CODES
-from .session import RECORD_COLUMNS
+from .session import RECORD_COLUMNS, tilt_deg
 
 UPRIGHT_TILT_DEG = 15.0   # landed upright: on the ground at the end, the nose within this of vertical
 
@@ -59,13 +59,6 @@ def _text_time(texts: list[tuple[float, str]], needle: str, after: float) -> flo
         if t >= after and needle in s:
             return t
     return math.nan
-
-
-def tilt_deg(rows: np.ndarray, ix: dict[str, int]) -> np.ndarray:
-    """The angle of the nose (b1) from the vertical, deg (0: standing on the tail)."""
-    w, x, y, z = (rows[:, ix[f"quat_{c}"]] for c in "wxyz")
-    up = -2.0 * (x * z - w * y)   # -(R e1)_down
-    return np.degrees(np.arccos(np.clip(up, -1.0, 1.0)))
 
 
 CRUISE_SETTLE = 5.0       # s: the cruise figures leave out the first seconds after the transition

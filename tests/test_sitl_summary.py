@@ -1,0 +1,116 @@
+"""The SITL flight's figures from synthetic rows with known answers: take-off and touchdown times, the
+drift in the VTOL phases, the circuit's airspeed, the touchdown, upright or not; the crash criteria; the
+phase of ArduPilot's MAVLink state."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tailsitter_fmu.flight.phases import CODES
+from tailsitter_fmu.sitl.mavlink import VehicleState, mavlink
+from tailsitter_fmu.sitl.session import RECORD_COLUMNS, find_crash, phase_of, tilt_deg
+from tailsitter_fmu.sitl.summary import summarise
+
+IX = {n: i for i, n in enumerate(RECORD_COLUMNS)}
+DT = 0.01
+
+
+def quat_of_pitch(theta: float) -> tuple[float, float, float, float]:
+    return (math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0)
+
+
+def flight(final_pitch_deg: float = 90.0) -> np.ndarray:
+    """0-10 s standing; climbs at 1 m/s until 20 s (phase takeoff), cruises at 12-14 m/s in fixed wing 25-60 s
+    (the landing item from 55 s), descends, touches down at 1.2 m/s down at t = 80 s 0.5 m from the take-off
+    point, then stands (at final_pitch_deg)."""
+    t = np.arange(0, 90 + DT / 2, DT)
+    r = np.zeros((t.size, len(RECORD_COLUMNS)))
+    r[:, 0] = t
+    h = np.clip(t - 10.0, 0.0, 10.0) - np.clip(t - 70.0, 0.0, 10.0)
+    r[:, IX["ground_clearance"]] = h
+    r[:, IX["pos_d"]] = -h - 0.18
+    r[:, IX["ground_force"]] = np.where(h <= 0.0, 4.3, 0.0)
+    r[:, IX["vel_d"]] = np.where((t > 70) & (t < 80), 1.2, 0.0)
+    r[:, IX["pos_n"]] = np.where(t >= 80, 0.5, 0.0) + 100.0 * np.sin(np.pi * np.clip((t - 25) / 40, 0, 1))
+    q = np.array(quat_of_pitch(math.radians(90.0)))
+    r[:, [IX[f"quat_{c}"] for c in "wxyz"]] = q
+    r[t >= 85, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(final_pitch_deg))
+    ph = np.full(t.size, CODES["ground"], dtype=float)
+    ph[(t >= 10) & (t < 20)] = CODES["takeoff"]
+    ph[(t >= 20) & (t < 25)] = CODES["transition"]
+    ph[(t >= 25) & (t < 60)] = CODES["cruise"]
+    ph[(t >= 60) & (t < 62)] = CODES["back-transition"]
+    ph[(t >= 62) & (t < 80)] = CODES["landing"]
+    r[:, IX["phase"]] = ph
+    r[:, IX["airspeed"]] = np.where(ph == CODES["cruise"], 12.0 + 2.0 * np.sin(t), 0.0)
+    r[:, IX["ap_mission_seq"]] = np.where(t < 55, 2, 5)
+    return r
+
+
+TEXTS = [(22.5, "Transition FW done"), (61.5, "Transition VTOL done"), (74.0, "Land final started")]
+
+
+def test_the_figures_of_a_flight_with_known_answers() -> None:
+    s = summarise(flight(), TEXTS, 9.0)
+    assert s.takeoff_time == pytest.approx(10.01)      # the first sample off the ground
+    assert s.landing_time == pytest.approx(80.0)       # the first contact after 0.3 m clearance
+    assert s.flight_time == pytest.approx(69.99)
+    assert s.transition_start == pytest.approx(20.0) and s.transition_time == pytest.approx(2.5)
+    assert s.back_transition_time == pytest.approx(1.5)
+    assert s.touchdown_speed == pytest.approx(1.2) and s.touchdown_tilt_deg == pytest.approx(0.0, abs=1e-6)
+    assert s.landing_distance == pytest.approx(0.5) and s.rest_distance == pytest.approx(0.5)
+    # drift: the take-off (0) and the final descent from 74 s (the circuit is back home by 65 s)
+    assert s.max_hover_drift == pytest.approx(0.5)
+    # the circuit: fixed wing from 30 s (5 s after it begins) until the landing item at 55 s
+    t = np.arange(30.0, 55.0 - DT / 2, DT)
+    assert s.cruise_airspeed == pytest.approx(np.mean(12.0 + 2.0 * np.sin(t)), abs=0.01)
+    assert s.min_cruise_airspeed == pytest.approx(10.0, abs=1e-3)
+    assert s.max_altitude == pytest.approx(10.0)
+    assert s.real_time_factor == pytest.approx(10.0)
+    assert s.landed_upright
+
+
+def test_lying_down_at_the_end_is_not_landed_upright() -> None:
+    s = summarise(flight(final_pitch_deg=10.0), TEXTS, 9.0)
+    assert s.final_tilt_deg == pytest.approx(80.0) and not s.landed_upright
+
+
+def test_crashes_are_found_where_they_happen() -> None:
+    r = flight()
+    assert find_crash(r, IX) is None
+    r[r[:, 0] >= 85, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(0.0)      # lies flat on the ground
+    c = find_crash(r, IX)
+    assert c.time == pytest.approx(85.0) and "90 deg from upright" in c.reason
+    r = flight()
+    k = np.flatnonzero(r[:, 0] >= 80)[0]
+    r[k, IX["vel_d"]] = 5.0                                                  # hits the ground at 5 m/s
+    c = find_crash(r, IX)
+    assert c.time == pytest.approx(80.0) and "5.0 m/s" in c.reason
+
+
+def test_the_tilt_is_the_nose_from_the_vertical() -> None:
+    rows = np.zeros((3, len(RECORD_COLUMNS)))
+    for k, pitch in enumerate((90.0, 45.0, -90.0)):
+        rows[k, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(pitch))
+    np.testing.assert_allclose(tilt_deg(rows, IX), [0.0, 45.0, 180.0], atol=1e-9)
+
+
+def test_the_phase_of_ardupilot_s_state() -> None:
+    cmds = [16, mavlink.MAV_CMD_NAV_VTOL_TAKEOFF, 16, mavlink.MAV_CMD_NAV_VTOL_LAND]
+    s = VehicleState(armed=False)
+    assert phase_of(s, cmds) == CODES["ground"]
+    s = VehicleState(armed=True, landed_state=mavlink.MAV_LANDED_STATE_IN_AIR, vtol_state=mavlink.MAV_VTOL_STATE_MC)
+    assert phase_of(s, cmds) == CODES["hover"]
+    s.mission_seq = 1
+    assert phase_of(s, cmds) == CODES["takeoff"]
+    s.mission_seq = 3
+    assert phase_of(s, cmds) == CODES["landing"]
+    for vtol, name in ((mavlink.MAV_VTOL_STATE_TRANSITION_TO_FW, "transition"), (mavlink.MAV_VTOL_STATE_FW, "cruise"),
+                       (mavlink.MAV_VTOL_STATE_TRANSITION_TO_MC, "back-transition")):
+        s.vtol_state = vtol
+        assert phase_of(s, cmds) == CODES[name]
+    s.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+    assert phase_of(s, cmds) == CODES["ground"]
