@@ -96,7 +96,8 @@ def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, t
     report = (tmp_path / "bin.report.txt").read_text()
     for words in ("p, q, r, accel_x, accel_y, accel_z read 11.3 ms later", "steps 3.332 to 4.165 ms) onto",
                   "the logged commands through the given actuator dynamics (tau_omega 0.03 s, tau_delta 0.02 s",
-                  "or at rest on less than 90% of the weight in thrust) or within 0.5 s of it left out"):
+                  "or at rest on less than 90% of the weight in thrust) or within 0.5 s of it left out",
+                  "the log holds the actuator outputs at 25 Hz only"):   # (the roll axis is log-limited)
         assert words in report, words
     # the samples fitted are in the air: after the lift-off, before the touchdown (the bridge's truth)
     m = re.search(r"samples at (\S+) Hz, t = (\S+) to (\S+) s", report)

@@ -280,6 +280,9 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
                          not all(c in cols for c in ("accel_x", "accel_y", "accel_z")))
 
 
+SLOW_ACTUATOR_LOG_HZ = 50.0   # a log with its actuator outputs slower than this gets a note in the report
+
+
 def read_flight(path: str | Path, mixer: object = None, rate: float | None = None) -> FlightColumns:
     """The columns of a flight file on a uniform time grid: a CSV (a result of this project, or any CSV
     with its column names) read here, used at its own samples when they are evenly spaced and ``rate``
@@ -318,6 +321,11 @@ def read_flight(path: str | Path, mixer: object = None, rate: float | None = Non
         out = resample(cols, rate, delays, source=str(p))
         if not delays:
             out.notes += ("the log names no low-pass filter of its IMU columns: they are taken as undelayed",)
+        if info.actuator_hz < SLOW_ACTUATOR_LOG_HZ:
+            out.notes += (f"the log holds the actuator outputs at {info.actuator_hz:.3g} Hz only: between its samples "
+                          "they are interpolated, and the estimates resting on fast actuator motion (the roll axis: "
+                          "Jxx, phi_mw_p, km, xi_f; the lift's split: Cla) can be off by more than their intervals "
+                          "(docs/identification.md: 10-27 % from ArduPilot's 25 Hz RCOU in SITL)",)
         return out
     raise IdentificationError(f"flight log {str(p)!r}: unknown kind {suffix or '(no suffix)'!r} (a .csv result, "
                               "an ArduPilot .bin or a PX4 .ulg)")

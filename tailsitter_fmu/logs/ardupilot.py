@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..flight.phases import CODES
-from .common import FloatArray, LogError, LogInfo, Series, assemble, hold
+from .common import FloatArray, LogError, LogInfo, Series, assemble, hold, median_rate
 from .dataflash import DataFlash
 
 # ArduPlane's flight modes (mode number -> phase code; None: the phase follows the autopilot's flight
@@ -244,7 +244,7 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
         cols = assemble(p, t_imu, att, continuous, discrete)
         cols["phase"] = phases(cols["mode"], cols["armed"], cols.pop("_flying"), cols.pop("_stage"),
                                cols.pop("_trn", None), cols.pop("_ast", None), p, cols.pop("_item", None)).astype(float)
-        return cols, LogInfo("bin", params, lowpass(params))
+        return cols, LogInfo("bin", params, lowpass(params), median_rate(t_rc))
 
 
 def _mixer_time(e: Exception, t: FloatArray) -> str:

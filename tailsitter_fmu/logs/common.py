@@ -40,6 +40,13 @@ class LogInfo:
     parameters: Mapping[str, float]         # the autopilot's parameters as the log holds them
     lowpass_hz: Mapping[str, float]         # column -> cutoff (Hz) of the second-order low-pass filter the
                                             # autopilot applied to it before logging (absent: none known)
+    actuator_hz: float = float("nan")       # how often the log holds the actuator outputs (median rate, Hz)
+
+
+def median_rate(t: FloatArray) -> float:
+    """The median sample rate of increasing times (Hz; nan for fewer than two)."""
+    d = np.diff(np.asarray(t, dtype=float))
+    return float(1.0 / np.median(d)) if d.size and np.median(d) > 0 else float("nan")
 
 
 @dataclass

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..flight.phases import CODES
-from .common import FloatArray, LogError, LogInfo, Series, assemble, quat_mul
+from .common import FloatArray, LogError, LogInfo, Series, assemble, median_rate, quat_mul
 from .px4_mixer import MOTORS, SERVOS, ActuatorMap
 
 # q_y(+90 deg): the fixed-wing axes of a tail sitter in its multicopter frame
@@ -188,7 +188,8 @@ def read_ulg(path: str | Path, amap: ActuatorMap) -> tuple[dict[str, FloatArray]
         w, a = _to_fw(w), _to_fw(a)
     rates = Series("body rates", t_rate, {"p": w[:, 0], "q": w[:, 1], "r": w[:, 2]})
     accel = Series("specific force", t_acc, {"accel_x": a[:, 0], "accel_y": a[:, 1], "accel_z": a[:, 2]})
-    continuous = {"rates": rates, "accel": accel, "nav": nav, "act": _actuators(log, amap)}
+    act = _actuators(log, amap)
+    continuous = {"rates": rates, "accel": accel, "nav": nav, "act": act}
     air = log.get("airspeed_validated")
     if air is not None and "true_airspeed_m_s" in air:
         v = np.asarray(air["true_airspeed_m_s"], dtype=float)
@@ -207,7 +208,7 @@ def read_ulg(path: str | Path, amap: ActuatorMap) -> tuple[dict[str, FloatArray]
     landed = cols.pop("_landed", np.zeros_like(arming))
     cols["phase"] = phases(arming, landed, cols["mode"], cols.pop("_vtype"), cols.pop("_trans"), cols.pop("_to_fw"),
                            p).astype(float)
-    return cols, LogInfo("ulg", params, lowpass)
+    return cols, LogInfo("ulg", params, lowpass, median_rate(act.t))
 
 
 def _cutoff(params: dict[str, float], name: str, cols: tuple[str, ...]) -> dict[str, float]:
