@@ -137,27 +137,29 @@ class ArduPilot:
         tail = self.tail()
         return f"ArduPilot ({self.binary.name}) stopped ({how})" + (f"; it printed:\n{tail}" if tail else "")
 
+    def _signal(self, hard: bool) -> None:
+        """SIGTERM (SIGKILL when ``hard``) to the process group (terminate/kill on Windows)."""
+        p = self.proc
+        assert p is not None
+        try:
+            if sys.platform == "win32" and hard:
+                p.kill()
+            elif sys.platform == "win32":
+                p.terminate()
+            else:
+                os.killpg(p.pid, signal.SIGKILL if hard else signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+
     def stop(self, grace: float = 1.0) -> None:
         """SIGTERM, then (after ``grace`` s) SIGKILL of the process group; waits for it."""
         p = self.proc
         if p is None or p.poll() is not None:
             return
-        try:
-            if sys.platform == "win32":
-                p.terminate()
-            else:
-                os.killpg(p.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            return
+        self._signal(hard=False)
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline and p.poll() is None:
             time.sleep(0.02)
         if p.poll() is None:
-            try:
-                if sys.platform == "win32":
-                    p.kill()
-                else:
-                    os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+            self._signal(hard=True)
         p.wait(timeout=10)
