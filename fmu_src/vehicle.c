@@ -20,39 +20,6 @@ static void skew(const double v[3], M3 *S) { /* Eq. 3 */
     S->a[2][0] = -v[1]; S->a[2][1] = v[0];  S->a[2][2] = 0.0;
 }
 
-double vehicle_min_eigenvalue(const double *Ain, int n) {
-    double A[36];
-    memcpy(A, Ain, sizeof(double) * (size_t)(n * n));
-    for (int sweep = 0; sweep < 60; sweep++) {
-        double off = 0.0;
-        for (int p = 0; p < n; p++)
-            for (int q = p + 1; q < n; q++) off += A[p * n + q] * A[p * n + q];
-        if (off < 1e-30) break;
-        for (int p = 0; p < n; p++) {
-            for (int q = p + 1; q < n; q++) {
-                double apq = A[p * n + q];
-                if (fabs(apq) < 1e-300) continue;
-                double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
-                double t = (theta >= 0.0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-                double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
-                for (int k = 0; k < n; k++) { /* columns p, q */
-                    double akp = A[k * n + p], akq = A[k * n + q];
-                    A[k * n + p] = c * akp - s * akq;
-                    A[k * n + q] = s * akp + c * akq;
-                }
-                for (int k = 0; k < n; k++) { /* rows p, q */
-                    double apk = A[p * n + k], aqk = A[q * n + k];
-                    A[p * n + k] = c * apk - s * aqk;
-                    A[q * n + k] = s * apk + c * aqk;
-                }
-            }
-        }
-    }
-    double lo = A[0];
-    for (int i = 1; i < n; i++) lo = fmin(lo, A[i * n + i]);
-    return lo;
-}
-
 void vehicle_phi(const VehicleParams *vp, M3 *Phi_fv, M3 *Phi_fw, M3 *Phi_mv, M3 *Phi_mw) {
     const double Bd[3] = {VP(vp, span), VP(vp, chord), VP(vp, span)};
     memset(Phi_fv, 0, sizeof *Phi_fv);
@@ -101,33 +68,65 @@ int vehicle_check(const VehicleParams *vp, char *msg, size_t len) {
         snprintf(msg, len, "parameter dry_area = %.17g exceeds wing_area = %.17g", VP(vp, dry_area), VP(vp, wing_area));
         return 1;
     }
-    const double J[9] = {VP(vp, Jxx), VP(vp, Jxy), VP(vp, Jxz), VP(vp, Jxy), VP(vp, Jyy), VP(vp, Jyz),
-                         VP(vp, Jxz), VP(vp, Jyz), VP(vp, Jzz)};
-    double lo = vehicle_min_eigenvalue(J, 3);
-    if (!(lo > 0.0)) {
+    /* J symmetric positive definite: Sylvester's criterion on J normalised to a unit diagonal (so that
+     * no product of inertias overflows or cancels); tailsitter_fmu.parameters.inertia_pivots evaluates the
+     * same expressions in the same order, so the two checks agree to the bit. */
+    const double Jd[3] = {VP(vp, Jxx), VP(vp, Jyy), VP(vp, Jzz)};
+    static const char *const jname[3] = {"Jxx", "Jyy", "Jzz"};
+    for (int i = 0; i < 3; i++)
+        if (!(Jd[i] > 0.0)) {
+            snprintf(msg, len, "inertia J is not positive definite: %s = %.17g must be > 0", jname[i], Jd[i]);
+            return 1;
+        }
+    const double sx = sqrt(Jd[0]), sy = sqrt(Jd[1]), sz = sqrt(Jd[2]);
+    const double rxy = VP(vp, Jxy) / (sx * sy), rxz = VP(vp, Jxz) / (sx * sz), ryz = VP(vp, Jyz) / (sy * sz);
+    const double minor2 = 1.0 - rxy * rxy;
+    const double minor3 = ((1.0 - rxy * rxy) - rxz * rxz) - ryz * ryz + 2.0 * rxy * rxz * ryz;
+    if (!(minor2 > 0.0) || !(minor3 > 0.0)) {
         snprintf(msg, len,
-                 "inertia J (Jxx=%g Jyy=%g Jzz=%g Jxy=%g Jxz=%g Jyz=%g) is not positive definite: smallest "
-                 "eigenvalue %.6g",
-                 VP(vp, Jxx), VP(vp, Jyy), VP(vp, Jzz), VP(vp, Jxy), VP(vp, Jxz), VP(vp, Jyz), lo);
+                 "inertia J (Jxx=%g Jyy=%g Jzz=%g Jxy=%g Jxz=%g Jyz=%g) is not positive definite: the %s leading "
+                 "minor of J normalised to a unit diagonal is %.6g",
+                 VP(vp, Jxx), VP(vp, Jyy), VP(vp, Jzz), VP(vp, Jxy), VP(vp, Jxz), VP(vp, Jyz),
+                 minor2 > 0.0 ? "3x3" : "2x2", minor2 > 0.0 ? minor3 : minor2);
         return 1;
     }
-    M3 fv, fw, mv, mw;
-    double Phi[36];
-    vehicle_phi(vp, &fv, &fw, &mv, &mw);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            Phi[i * 6 + j] = fv.a[i][j];
-            Phi[i * 6 + j + 3] = fw.a[i][j];
-            Phi[(i + 3) * 6 + j] = mv.a[i][j];
-            Phi[(i + 3) * 6 + j + 3] = mw.a[i][j];
-        }
-    lo = vehicle_min_eigenvalue(Phi, 6);
-    if (!(lo > 0.0)) {
-        snprintf(msg, len,
-                 "Phi is not positive definite as Theorem III.1 requires (smallest eigenvalue %.6g) with Cd0=%g "
-                 "Cy0=%g Cla=%g ac_offset=%g phi_mw_p=%g phi_mw_q=%g phi_mw_r=%g",
-                 lo, VP(vp, Cd0), VP(vp, Cy0), VP(vp, Cla), VP(vp, ac_offset), VP(vp, phi_mw_p), VP(vp, phi_mw_q),
-                 VP(vp, phi_mw_r));
+    /* Phi symmetric positive definite (Theorem III.1).  With Phi_fv diagonal (Eqs. 62-65), Phi_mv = B^-1
+     * [r x] Phi_fv (Eq. 67, r along b1), Phi_fw = Phi_mv^T and Phi_mw diagonal (Eq. 60), Phi > 0 if and
+     * only if Phi_fv > 0 and the Schur complement Phi_mw - Phi_mv Phi_fv^-1 Phi_mv^T > 0, and that
+     * complement is diag(phi_mw_p, phi_mw_q - ac^2 (Cla + Cd0) / c^2, phi_mw_r - ac^2 Cy0 / b^2): six
+     * scalar conditions, exact for any scaling (tailsitter_fmu.parameters.phi_pivots is the same). */
+    const double ac2 = VP(vp, ac_offset) * VP(vp, ac_offset);
+    const double phi33 = VP(vp, Cla) + VP(vp, Cd0);
+    const double need_q = ac2 * phi33 / (VP(vp, chord) * VP(vp, chord));
+    const double need_r = ac2 * VP(vp, Cy0) / (VP(vp, span) * VP(vp, span));
+    const char *why = NULL;
+    char detail[160];
+    if (!(VP(vp, Cd0) > 0.0)) {
+        why = "phi11 = Cd0";
+        snprintf(detail, sizeof detail, "Cd0 = %.17g must be > 0", VP(vp, Cd0));
+    } else if (!(VP(vp, Cy0) > 0.0)) {
+        why = "phi22 = Cy0";
+        snprintf(detail, sizeof detail, "Cy0 = %.17g must be > 0", VP(vp, Cy0));
+    } else if (!(phi33 > 0.0)) {
+        why = "phi33 = Cla + Cd0";
+        snprintf(detail, sizeof detail, "Cla + Cd0 = %.17g must be > 0 (Cla = %g, Cd0 = %g)", phi33, VP(vp, Cla),
+                 VP(vp, Cd0));
+    } else if (!(VP(vp, phi_mw_p) > 0.0)) {
+        why = "the roll damping";
+        snprintf(detail, sizeof detail, "phi_mw_p = %.17g must be > 0", VP(vp, phi_mw_p));
+    } else if (!(VP(vp, phi_mw_q) > need_q)) {
+        why = "the pitch pivot of its Schur complement";
+        snprintf(detail, sizeof detail,
+                 "phi_mw_q = %.6g must exceed ac_offset^2 (Cla + Cd0) / chord^2 = %.6g (ac_offset = %g, chord = %g)",
+                 VP(vp, phi_mw_q), need_q, VP(vp, ac_offset), VP(vp, chord));
+    } else if (!(VP(vp, phi_mw_r) > need_r)) {
+        why = "the yaw pivot of its Schur complement";
+        snprintf(detail, sizeof detail,
+                 "phi_mw_r = %.6g must exceed ac_offset^2 Cy0 / span^2 = %.6g (ac_offset = %g, span = %g)",
+                 VP(vp, phi_mw_r), need_r, VP(vp, ac_offset), VP(vp, span));
+    }
+    if (why != NULL) {
+        snprintf(msg, len, "Phi is not positive definite as Theorem III.1 requires (%s): %s", why, detail);
         return 1;
     }
     return 0;

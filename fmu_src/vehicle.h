@@ -32,9 +32,6 @@ typedef struct {
 /* The constant Phi of Eq. 20 for the thin-airfoil class (Eqs. 60, 62, 65, 67-68, Sec. IV.C). */
 void vehicle_phi(const VehicleParams *vp, M3 *Phi_fv, M3 *Phi_fw, M3 *Phi_mv, M3 *Phi_mw);
 
-/* Smallest eigenvalue of a symmetric n x n matrix (n <= 6), cyclic Jacobi. */
-double vehicle_min_eigenvalue(const double *A, int n);
-
 /* The rules of the vehicle parameters (the vehicle part of the TailSitter's parameter check, with
  * the same messages): 0 if acceptable, else a message naming the parameter and its value. */
 int vehicle_check(const VehicleParams *vp, char *msg, size_t len);

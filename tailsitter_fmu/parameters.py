@@ -155,16 +155,63 @@ def check(p: Mapping[str, float]) -> None:
                                  f"starts {depth[j]:.4g} m below the ground (ground_d = {p['ground_d']:g}, pos_d0 = "
                                  f"{p['pos_d0']:g}; at most {MAX_INITIAL_PENETRATION:g} m): start the vehicle on or "
                                  "above the ground")
-    J = np.array([[p["Jxx"], p["Jxy"], p["Jxz"]], [p["Jxy"], p["Jyy"], p["Jyz"]], [p["Jxz"], p["Jyz"], p["Jzz"]]])
-    ev = np.linalg.eigvalsh(J)
-    if not ev[0] > 0.0:
-        raise ParameterError(f"inertia J (Jxx..Jyz) is not positive definite: smallest eigenvalue {ev[0]:.6g}")
-    Phi = phi_model(p).Phi
-    ev = np.linalg.eigvalsh(0.5 * (Phi + Phi.T))
-    if not ev[0] > 0.0:
-        raise ParameterError(
-            "Phi (Cd0, Cy0, Cla, ac_offset, phi_mw_*) is not positive definite as Theorem III.1 requires: "
-            f"smallest eigenvalue {ev[0]:.6g}")
+    bad = inertia_pivots(p)
+    if bad is not None:
+        raise ParameterError(bad)
+    bad = phi_pivots(p)
+    if bad is not None:
+        raise ParameterError(bad)
+
+
+def inertia_pivots(p: Mapping[str, float]) -> str | None:
+    """Why J is not symmetric positive definite, or None: Sylvester's criterion on J normalised to a unit
+    diagonal, the same expressions in the same order as vehicle_check (fmu_src/vehicle.c), so that the
+    two agree to the bit on any input, however badly scaled."""
+    for k in ("Jxx", "Jyy", "Jzz"):
+        if not p[k] > 0.0:
+            return f"inertia J is not positive definite: {k} = {p[k]:.17g} must be > 0"
+    sx, sy, sz = math.sqrt(p["Jxx"]), math.sqrt(p["Jyy"]), math.sqrt(p["Jzz"])
+    rxy, rxz, ryz = p["Jxy"] / (sx * sy), p["Jxz"] / (sx * sz), p["Jyz"] / (sy * sz)
+    minor2 = 1.0 - rxy * rxy
+    minor3 = ((1.0 - rxy * rxy) - rxz * rxz) - ryz * ryz + 2.0 * rxy * rxz * ryz
+    if minor2 > 0.0 and minor3 > 0.0:
+        return None
+    which, value = ("3x3", minor3) if minor2 > 0.0 else ("2x2", minor2)
+    values = " ".join(f"{k}={p[k]:g}" for k in ("Jxx", "Jyy", "Jzz", "Jxy", "Jxz", "Jyz"))
+    return (f"inertia J ({values}) is not positive definite: the {which} leading minor of J normalised to a "
+            f"unit diagonal is {value:.6g}")
+
+
+def phi_pivots(p: Mapping[str, float]) -> str | None:
+    """Why Phi is not symmetric positive definite (Theorem III.1), or None.
+
+    For the thin-airfoil Phi of phi_model, Phi > 0 if and only if Phi_fv > 0 and the Schur complement
+    Phi_mw - Phi_mv Phi_fv^-1 Phi_mv^T > 0, and that complement is diagonal: diag(phi_mw_p, phi_mw_q -
+    ac^2 (Cla + Cd0) / c^2, phi_mw_r - ac^2 Cy0 / b^2) (docs/identification.md).  Six exact scalar
+    conditions, evaluated as vehicle_check (fmu_src/vehicle.c) does, in the same order."""
+    ac2 = p["ac_offset"] * p["ac_offset"]
+    phi33 = p["Cla"] + p["Cd0"]
+    need_q = ac2 * phi33 / (p["chord"] * p["chord"])
+    need_r = ac2 * p["Cy0"] / (p["span"] * p["span"])
+    if not p["Cd0"] > 0.0:
+        why, detail = "phi11 = Cd0", f"Cd0 = {p['Cd0']:.17g} must be > 0"
+    elif not p["Cy0"] > 0.0:
+        why, detail = "phi22 = Cy0", f"Cy0 = {p['Cy0']:.17g} must be > 0"
+    elif not phi33 > 0.0:
+        why, detail = "phi33 = Cla + Cd0", f"Cla + Cd0 = {phi33:.17g} must be > 0 (Cla = {p['Cla']:g}, Cd0 = {p['Cd0']:g})"
+    elif not p["phi_mw_p"] > 0.0:
+        why, detail = "the roll damping", f"phi_mw_p = {p['phi_mw_p']:.17g} must be > 0"
+    elif not p["phi_mw_q"] > need_q:
+        why = "the pitch pivot of its Schur complement"
+        detail = (f"phi_mw_q = {p['phi_mw_q']:.6g} must exceed ac_offset^2 (Cla + Cd0) / chord^2 = {need_q:.6g} "
+                  f"(ac_offset = {p['ac_offset']:g}, chord = {p['chord']:g})")
+    elif not p["phi_mw_r"] > need_r:
+        why = "the yaw pivot of its Schur complement"
+        detail = (f"phi_mw_r = {p['phi_mw_r']:.6g} must exceed ac_offset^2 Cy0 / span^2 = {need_r:.6g} "
+                  f"(ac_offset = {p['ac_offset']:g}, span = {p['span']:g})")
+    else:
+        return None
+    return f"Phi is not positive definite as Theorem III.1 requires ({why}): {detail}"
 
 
 def hover_omega(p: Mapping[str, float]) -> float:

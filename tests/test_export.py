@@ -224,6 +224,7 @@ def test_fuzzed_start_files_are_refused_or_read_as_python_reads_them(unzipped) -
     from tailsitter_fmu.parameters import ParameterError, check
 
     d, guid, data = unzipped
+    base_token = read_start_values(data).base_token
     rng = random.Random(20)
     accepted = refused = 0
     for i in range(300):
@@ -237,11 +238,12 @@ def test_fuzzed_start_files_are_refused_or_read_as_python_reads_them(unzipped) -
         elif op == "insert":
             k = rng.randrange(len(b))
             b[k:k] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 9)))
-        else:   # one value's bytes replaced: NaN, inf, zero, negative, or noise (not absurdly large: numpy's and
-            # the FMU's eigenvalue checks of Phi disagree for a badly scaled Phi, e.g. Cd0 = 1e20)
+        else:   # one value's bytes replaced: NaN, inf, zero, negative, noise, or absurdly large or small
             v = rng.choice(PARAMETER_VARIABLES)
             k = bytes(b).index(bytes([len(v.name)]) + v.name.encode()) + 1 + len(v.name)
-            b[k:k + 8] = struct.pack("<d", rng.choice((float("nan"), float("-inf"), 0.0, -1.0, rng.uniform(-2, 2), rng.uniform(0, 50))))
+            x = rng.choice((float("nan"), float("-inf"), 0.0, -1.0, rng.uniform(-2, 2), rng.uniform(0, 50), 1e20, -1e300,
+                            5e-324, 10.0 ** rng.uniform(-300, 300)))
+            b[k:k + 8] = struct.pack("<d", x)
         if op != "cut" and (op == "value" or i % 2 == 0):
             b = bytearray(_recrc(bytes(b)))
         (d / RESOURCE).write_bytes(bytes(b))
@@ -249,7 +251,7 @@ def test_fuzzed_start_files_are_refused_or_read_as_python_reads_them(unzipped) -
         detail = ""
         try:
             sv = read_start_values(bytes(b))
-            python_ok = sv.token == guid
+            python_ok = sv.token == guid and sv.base_token == base_token   # the export and the binary it is for
             if python_ok:
                 check(sv.values)
         except (StartValuesError, ParameterError) as e:

@@ -92,6 +92,79 @@ def test_bad_parameters_fail_exit_initialization_and_can_be_fixed(unpacked, name
         s.freeInstance()
 
 
+def _fmu_verdict(unpacked, params: dict[str, float]) -> str | None:
+    """None if the FMU accepts the parameters at initialisation, else its error line."""
+    try:
+        inst = Instance(unpacked, params=params)
+    except FMUError as e:
+        return str(e)
+    inst.close()
+    return None
+
+
+def _phi_j_cases() -> list[dict[str, float]]:
+    """Badly scaled, tiny, huge and on-the-boundary values of the parameters in Phi and J: the cases on
+    which an eigenvalue of a floating-point Phi is round-off (Cd0 = 1e20 puts Phi's damping block below
+    the round-off of its force block)."""
+    a, c, b = P["ac_offset"], P["chord"], P["span"]
+    need_q = a * a * (P["Cla"] + P["Cd0"]) / (c * c)
+    need_r = a * a * P["Cy0"] / (b * b)
+    lim = math.sqrt(P["Jxx"]) * math.sqrt(P["Jyy"])
+    cases = [dict(Cd0=1e20), dict(Cd0=1e20, ac_offset=0.0), dict(Cla=1e300), dict(Cy0=5e-324),
+             dict(phi_mw_q=1e-300), dict(phi_mw_p=1e300, phi_mw_q=1e300, phi_mw_r=1e300),
+             dict(phi_mw_q=need_q), dict(phi_mw_q=math.nextafter(need_q, 1.0)),
+             dict(phi_mw_r=need_r), dict(phi_mw_r=math.nextafter(need_r, 1.0)),
+             dict(Jxy=lim), dict(Jxy=math.nextafter(lim, 0.0)), dict(Jxx=1e300, Jyy=1e300, Jzz=1e300, Jxy=1e299),
+             dict(Jxx=1e-300, Jxy=1e-170), dict(Jxz=0.004, Jyz=0.004), dict(Jxx=5e-324)]
+    rng = np.random.default_rng(21)
+    names = ("Cd0", "Cy0", "Cla", "ac_offset", "phi_mw_p", "phi_mw_q", "phi_mw_r", "Jxx", "Jyy", "Jzz", "Jxy",
+             "Jxz", "Jyz")
+    for _ in range(120):   # each chosen parameter scaled by 10^U(-30, 30), sign flipped now and then
+        pick = rng.choice(names, size=int(rng.integers(1, 4)), replace=False)
+        cases.append({str(n): float(P[n] * 10.0 ** rng.uniform(-30, 30) * (-1.0 if rng.random() < 0.1 else 1.0)
+                                    if P[n] != 0.0 else rng.normal(0.0, 0.005)) for n in pick})
+    return cases
+
+
+def test_the_fmu_and_parameters_check_agree_on_phi_and_j_however_scaled(unpacked) -> None:
+    """vehicle_check (C) and parameters.check (Python) decide Phi > 0 and J > 0 by the same exact
+    conditions (Schur pivots of Phi, Sylvester minors of the normalised J): on every case, including the
+    badly scaled ones and those one ulp either side of the boundary, they accept and refuse alike, with
+    the same message."""
+    from tailsitter_fmu.parameters import ParameterError, check
+
+    refused = accepted = 0
+    for over in _phi_j_cases():
+        try:
+            check({**P, **over})
+            python = None
+        except ParameterError as e:
+            python = str(e)
+        fmu = _fmu_verdict(unpacked, over)
+        assert (python is None) == (fmu is None), (over, python, fmu)
+        if python is not None:
+            assert python in fmu, (over, python, fmu)
+            refused += 1
+        else:
+            accepted += 1
+    assert refused > 40 and accepted > 20, (refused, accepted)
+
+
+@pytest.mark.parametrize("over,fragment", [
+    (dict(Cd0=1e20), "phi_mw_q = 0.25 must exceed ac_offset^2 (Cla + Cd0) / chord^2 = 1e+18"),
+    (dict(phi_mw_r=1e-4), "phi_mw_r = 0.0001 must exceed ac_offset^2 Cy0 / span^2 = 0.00025"),
+    (dict(Cla=-0.2), "(phi33 = Cla + Cd0): Cla + Cd0 = -0.10000000000000001 must be > 0"),
+    (dict(Jxy=0.005), "the 2x2 leading minor of J normalised to a unit diagonal is -0.929"),
+])
+def test_an_indefinite_phi_or_j_is_refused_naming_the_condition(unpacked, over, fragment) -> None:
+    from tailsitter_fmu.parameters import ParameterError, check
+
+    with pytest.raises(ParameterError) as e:
+        check({**P, **over})
+    assert fragment in str(e.value)
+    assert fragment in (_fmu_verdict(unpacked, over) or "")
+
+
 def test_bad_solver_choice(unpacked) -> None:
     with pytest.raises(FMUError, match="solver = 7"):
         Instance(unpacked, params=dict(solver=7))
