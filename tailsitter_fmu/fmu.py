@@ -5,12 +5,13 @@ reference controller with its default design) looks, in this order,
 
 1. in a source checkout (this package next to ``build.py`` and ``fmu_src/``, as in ``git clone`` or
    ``pip install -e .``): ``dist/<name>.fmu``, built by running ``build.py`` in a subprocess when it
-   is missing;
+   is missing or older than one of its inputs (``build_inputs``: edit ``fmu_src/model.c`` and the next
+   flight flies the edit, as ``make`` would);
 2. in the installed package: the FMU that the wheel carries as package data
    (``tailsitter_fmu/data/<name>.fmu``, built from ``fmu_src/`` when the wheel was built).
 
 ``loop_library()`` finds the compiled closed-loop master (fmu_src/cosim_loop.c) the same way:
-``dist/loop/<platform>/tsloop.<ext>`` in a checkout (built when missing), the wheel's
+``dist/loop/<platform>/tsloop.<ext>`` in a checkout (built when missing or stale), the wheel's
 ``tailsitter_fmu/data/loop/<platform>/`` when installed, else None (flight/masters.py then runs the
 loop from Python).
 
@@ -51,6 +52,34 @@ def checkout_fmu(name: str = PLANT) -> Path:
     return CHECKOUT / "dist" / f"{name}.fmu"
 
 
+# What a checkout's build reads, relative to the checkout: the C sources, the generator and the variable
+# and file-format tables it generates from; the controller's default design is computed by the package.
+PLANT_INPUTS = ("build.py", "fmu_src", "fmubuild", "tailsitter_fmu/__init__.py", "tailsitter_fmu/variables.py",
+                "tailsitter_fmu/controller_variables.py", "tailsitter_fmu/controller_format.py",
+                "tailsitter_fmu/start_format.py")
+CONTROLLER_INPUTS = ("build.py", "fmu_src", "fmubuild", "tailsitter_fmu")
+
+
+def build_inputs(name: str = PLANT) -> list[Path]:
+    """The checkout's files that ``dist/<name>.fmu`` (or the loop library, ``name="loop"``) is built from."""
+    files: list[Path] = []
+    for rel in CONTROLLER_INPUTS if name == CONTROLLER else PLANT_INPUTS:
+        p = CHECKOUT / rel
+        if p.is_dir():
+            files += [f for f in p.rglob("*") if f.is_file() and f.suffix in (".c", ".h", ".py", ".toml", ".md")
+                      and "__pycache__" not in f.parts]
+        elif p.is_file():
+            files.append(p)
+    return files
+
+
+def stale_input(built: Path, name: str = PLANT) -> Path | None:
+    """An input of ``built`` changed after it was built (the newest such), or None if it is up to date."""
+    mtime = built.stat().st_mtime_ns
+    newest = max(build_inputs(name), key=lambda f: f.stat().st_mtime_ns, default=None)
+    return newest if newest is not None and newest.stat().st_mtime_ns > mtime else None
+
+
 def build_in_checkout(out: Path, extra_args: tuple[str, ...] = ("--fmi", "2", "--platforms", "host")) -> Path:
     """Run the checkout's ``build.py --out OUT`` in a subprocess (same interpreter); by default the
     FMI 2.0 FMU with this machine's binary only (what flying here needs; no cross toolchain)."""
@@ -76,7 +105,7 @@ def default_fmu(name: str = PLANT) -> Path:
         raise FMUNotFound(f"no FMU called {name!r} (known: {PLANT}, {CONTROLLER})")
     if in_checkout():
         p = checkout_fmu(name)
-        if p.is_file():
+        if p.is_file() and stale_input(p, name) is None:
             return p
         p.parent.mkdir(parents=True, exist_ok=True)
         if name == CONTROLLER:
@@ -116,7 +145,7 @@ def loop_library() -> Path | None:
     tup, ext = _host()
     if in_checkout():
         p = CHECKOUT / "dist" / "loop" / tup / f"tsloop.{ext}"
-        if p.is_file():
+        if p.is_file() and (tup != "x86_64-linux" or stale_input(p, "loop") is None):
             return p
         if tup != "x86_64-linux":
             return None
