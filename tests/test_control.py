@@ -200,3 +200,55 @@ def test_directional_and_finite_difference_linearisations_agree(unpacked, theta_
     assert np.abs(a.A - b.A).max() < 1e-4 * np.abs(a.A).max()
     assert np.abs(a.B - b.B).max() < 1e-4 * np.abs(a.B).max()
     assert np.abs(a.drift).max() < 1e-9   # a phi-trim point is an equilibrium of the FMU
+
+
+# --- vehicles that cannot trim level flight everywhere ------------------------------------------------
+
+def test_the_mavion_trims_level_flight_from_hover_to_its_fastest_point() -> None:
+    t = TrimTable.build(P)
+    assert t.gap(t.v_max) is None and t.gap_start(t.v_max) is None
+    assert t.gap_start(float(t.V[-1])) == pytest.approx(t.v_max, abs=0.5)   # the omega_max end of the envelope
+
+
+def test_a_stretch_without_trim_is_found_where_the_elevon_runs_out() -> None:
+    """xi_m = 0.6 (the MAVion's 0.66 less 10 %): between about 4.7 and 8 m/s level flight needs more
+    elevon than delta_max; the gap's ends are where |delta| of phi-trim crosses delta_max."""
+    t = TrimTable.build({**P, "xi_m": 0.6})
+    start = t.gap_start(12.0)
+    why = t.gap(12.0)
+    assert start == pytest.approx(4.67, abs=0.05)
+    assert why is not None and "from 4.67 m/s up to 8.02 m/s" in why and "beyond delta_max = 0.5 rad" in why
+    i0 = int(np.flatnonzero(t.V == start)[0])
+    assert abs(t.delta[i0]) > P["delta_max"] >= abs(t.delta[i0 - 1])
+    i1 = int(np.flatnonzero((t.V > start) & t.within_limits)[0])
+    assert abs(t.delta[i1]) <= P["delta_max"] < abs(t.delta[i1 - 1])
+    assert t.V[i1] == pytest.approx(8.02, abs=0.05) and t.feasible(10.0) and not t.feasible(6.0)
+
+
+def test_a_schedule_through_the_stretch_is_refused_saying_why(unpacked) -> None:
+    with pytest.raises(control.ControlDesignError, match=r"from 4.67 m/s up to 8.02 m/s .* beyond delta_max = 0.5 rad"
+                       r".*needs level-flight trims from hover to 12.00 m/s"):
+        build_schedule(unpacked, {**P, "xi_m": 0.6}, 14.0, v_required=12.0)
+
+
+def test_a_stretch_in_the_margin_only_ends_the_schedule_below_it(unpacked) -> None:
+    """xi_m = 0.65: trims run out between 5.49 and 6.52 m/s, above the 5 m/s a flight needs but inside
+    the schedule's margin. The schedule stops below the stretch (it used to fail there: no LQR solution
+    with the elevon saturated) and is stable at every point."""
+    p = {**P, "xi_m": 0.65}
+    s = build_schedule(unpacked, p, 8.0, v_required=5.0)
+    assert 5.0 <= s.V[-1] < 5.49
+    for V, ev in zip(s.V, s.closed_loop_eigenvalues()):
+        assert ev.real.max() < -0.05, f"V = {V}: slowest closed-loop eigenvalue {ev.real.max():.3g}"
+    with pytest.raises(control.ControlDesignError, match="from 5.49 m/s up to 6.52 m/s"):
+        build_schedule(unpacked, p, 8.0)   # the whole 8 m/s required: refused
+
+
+def test_the_hover_gust_flies_a_vehicle_whose_trims_end_in_the_margin(unpacked) -> None:
+    from tailsitter_fmu.flight import scenarios
+    from tailsitter_fmu.flight.runner import FlightError
+
+    res = scenarios.run(scenarios.load("hover"), fmu=unpacked, params={"xi_m": 0.65})
+    assert res.metrics["peak_position_error"] < 0.5
+    with pytest.raises(FlightError, match="controller design failed: this vehicle has no level-flight trim"):
+        scenarios.run(scenarios.load("transition"), fmu=unpacked, params={"xi_m": 0.6})

@@ -64,6 +64,8 @@ class TrimTable:
     delta: np.ndarray
     within_limits: np.ndarray  # omega <= omega_max and |delta| <= delta_max at that point
     v_max: float  # fastest trim point within omega_max and delta_max
+    omega_max: float = math.inf  # the limits within_limits was computed against (rad/s, rad)
+    delta_max: float = math.inf
 
     @staticmethod
     def build(params: Mapping[str, float], n: int = 4000) -> "TrimTable":
@@ -94,13 +96,56 @@ class TrimTable:
         ia = first[:n_ok + 1]
         ok = r.within_limits[ia]
         return TrimTable(V=r.airspeed[ia], theta=r.point_theta[ia], omega=r.omega[ia], delta=r.delta[ia],
-                         within_limits=ok, v_max=float(r.airspeed[ia][ok].max()))
+                         within_limits=ok, v_max=float(r.airspeed[ia][ok].max()),
+                         omega_max=float(params["omega_max"]), delta_max=float(params["delta_max"]))
 
     def at(self, V: float) -> OperatingPoint:
         V = min(max(float(V), 0.0), float(self.V[-1]))
         return OperatingPoint(theta=float(np.interp(V, self.V, self.theta)), V=V,
                               omega=float(np.interp(V, self.V, self.omega)),
                               delta=float(np.interp(V, self.V, self.delta)))
+
+    def gap(self, v_top: float) -> str | None:
+        """Why level flight cannot be trimmed within the actuator limits somewhere between hover and
+        ``v_top`` (the first such stretch of airspeeds, the actuator that runs out and by how much), or
+        None if it can everywhere: a controller that flies through level-flight trims (the built-in
+        LQR, Sec. VII's phi-trim as its feedforward) cannot fly such a vehicle through that stretch."""
+        g = self._gap(v_top)
+        if g is None:
+            return None
+        i0, i1 = g
+        seg = slice(i0, i1 + 1)
+        lo, hi = float(self.V[i0]), float(self.V[i1])
+        end = (f"up to {hi:.2f} m/s (trimmable again above it)" if i1 + 1 < self.V.size
+               else f"to the end of the phi-trim branch at {hi:.2f} m/s")
+        parts = []
+        d = np.abs(self.delta[seg])
+        if d.max() > self.delta_max:
+            j = int(np.argmax(d))
+            parts.append(f"|delta| up to {d[j]:.3f} rad at {self.V[seg][j]:.2f} m/s, beyond delta_max = "
+                         f"{self.delta_max:g} rad (more elevon authority, xi_f / xi_m, or a larger delta_max closes it)")
+        w = self.omega[seg]
+        if w.max() > self.omega_max:
+            j = int(np.argmax(w))
+            parts.append(f"omega up to {w[j]:.1f} rad/s at {self.V[seg][j]:.2f} m/s, beyond omega_max = "
+                         f"{self.omega_max:g} rad/s")
+        return (f"this vehicle has no level-flight trim within its actuator limits from {lo:.2f} m/s {end}: "
+                + "; ".join(parts or ["outside the limits"])
+                + " (`tailsitter-fmu trim --set ...` plots the envelope)")
+
+    def gap_start(self, v_top: float) -> float | None:
+        """The slowest airspeed up to ``v_top`` without a trim within the limits (None: there is none)."""
+        g = self._gap(v_top)
+        return None if g is None else float(self.V[g[0]])
+
+    def _gap(self, v_top: float) -> tuple[int, int] | None:
+        bad = np.flatnonzero((self.V <= v_top) & ~self.within_limits)
+        if not bad.size:
+            return None
+        i0 = i1 = int(bad[0])
+        while i1 + 1 < self.V.size and not self.within_limits[i1 + 1]:
+            i1 += 1
+        return i0, i1
 
     def feasible(self, V: float) -> bool:
         """Is the level-flight trim at ``V`` within the actuator limits?"""
@@ -276,14 +321,29 @@ def schedule_grid(v_needed: float, table: TrimTable) -> np.ndarray:
 
 
 def build_schedule(fmu: Unpacked, params: Params, v_needed: float, weights: Weights | None = None,
-                   disk_cache: bool = True, table: TrimTable | None = None) -> GainSchedule:
-    """The gain schedule covering hover to ``v_needed`` (m/s) for the vehicle ``params``."""
+                   disk_cache: bool = True, table: TrimTable | None = None,
+                   v_required: float | None = None) -> GainSchedule:
+    """The gain schedule covering hover to ``v_needed`` (m/s) for the vehicle ``params``.
+
+    ``v_required`` (at most ``v_needed``): the speed the flight reaches, the rest being margin.  Where
+    level flight cannot be trimmed within the actuator limits (``TrimTable.gap``) above
+    ``v_required``, the schedule stops below that stretch; where it cannot below it, no schedule can
+    be built and ``ControlDesignError`` says why (a saturated actuator has no stabilising gain)."""
     weights = weights or Weights()
     table = table or TrimTable.build(params)
     if v_needed > table.V[-1]:
         raise ControlDesignError(f"{v_needed:.2f} m/s is beyond the trim envelope ({table.V[-1]:.2f} m/s)")
     digest = _fmu_digest(fmu)
     V = schedule_grid(v_needed, table)
+    start = table.gap_start(float(V[-1]))
+    required = v_needed if v_required is None else min(v_required, v_needed)
+    if start is not None and start > required:   # the gap is in the margin only: schedule below it
+        V = V[V < start]
+        if V[-1] < required:
+            V = np.append(V, required)
+    why = table.gap(float(V[-1]))
+    if why is not None:
+        raise ControlDesignError(f"{why}; this flight needs level-flight trims from hover to {required:.2f} m/s")
     lins = tuple(cached_linearization(fmu, params, table.at(v), digest, disk=disk_cache) for v in V)
     K = np.stack([lqr(lin, weights) for lin in lins])
     return GainSchedule(V=V, K=K, linearizations=lins, trim=table, weights=weights)

@@ -44,9 +44,10 @@ def design_controller(plant: Unpacked, scenarios: Sequence[Scenario],
             raise ScenarioError(f"{sc.source}: its [controller] table differs from {sc0.source}'s: one controller "
                                 "data file holds one heading law")
     plans = [plan(sc, table, p_k) for sc, p_k, _ in checked]
-    top = max(min(speed_needed(sc, pl) + 2.0, float(table.V[-1])) for (sc, _, _), pl in zip(checked, plans))
+    need = max(speed_needed(sc, pl) for (sc, _, _), pl in zip(checked, plans))
+    top = min(need + 2.0, float(table.V[-1]))
     try:
-        schedule = build_schedule(plant, p, top, table=table)
+        schedule = build_schedule(plant, p, top, table=table, v_required=need)
     except ControlDesignError as e:
         raise FlightError(f"controller design failed: {e}") from None
     except FMUError as e:

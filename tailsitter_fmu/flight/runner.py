@@ -104,7 +104,8 @@ def scenario_controller(sc: Scenario, fmu: Unpacked, p_des: Params, table: TrimT
     """The controller for a prepared scenario: one schedule through the FMU's linearisations up to the
     plan's fastest speed + 2 m/s (at most the trim table's)."""
     try:
-        schedule = build_schedule(fmu, p_des, min(speed_needed(sc, pl) + 2.0, float(table.V[-1])), table=table)
+        need = speed_needed(sc, pl)
+        schedule = build_schedule(fmu, p_des, min(need + 2.0, float(table.V[-1])), table=table, v_required=need)
     except ControlDesignError as e:
         raise FlightError(f"controller design failed: {e}") from None
     except FMUError as e:
