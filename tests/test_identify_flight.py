@@ -245,6 +245,9 @@ def test_a_px4_log_is_identified_back(lags_csv: Path, tmp_path: Path) -> None:
                      r"quaternion renormalised, phase, mode, armed held", report), report
     assert "actuators taken as continuous samples acting at once" in report
     assert "names no low-pass filter of its IMU columns" in report
+    said = text.getvalue()   # the notes are printed too, not only written in the report
+    assert "note: the logged actuator commands were taken to act at once (actuator_dynamics = 0" in said, said
+    assert "note: the log names no low-pass filter of its IMU columns" in said, said
     swapped = _px4_log(lags_csv, tmp_path / "swapped.ulg", swapped=True)
     wrong, right = read_flight(swapped), read_flight(ulg)
     np.testing.assert_allclose(wrong["omega1"], -right["omega2"], rtol=1e-6)    # the right propeller as the left

@@ -58,11 +58,13 @@ def perturbed_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -
     return f
 
 
-def _identify(log: Path, out: Path, *extra: str) -> dict[str, float]:
+def _identify(log: Path, out: Path, *extra: str, said: list[str] | None = None) -> dict[str, float]:
     text = io.StringIO()
     with contextlib.redirect_stdout(text):
         rc = main(["identify", "flight", str(log), "--out", str(out), *extra])
     assert rc == 0, text.getvalue()
+    if said is not None:
+        said.append(text.getvalue())
     return load_parameter_file(out)
 
 
@@ -88,7 +90,10 @@ def test_the_bridge_s_csv_is_identified_back(perturbed_flight: ArduPilotFlight, 
 
 
 def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, tmp_path: Path) -> None:
-    got = _identify(perturbed_flight.bin, tmp_path / "bin.toml", "--set", "actuator_dynamics=1", "--rate", "100")
+    said: list[str] = []
+    got = _identify(perturbed_flight.bin, tmp_path / "bin.toml", "--set", "actuator_dynamics=1", "--rate", "100",
+                    said=said)
+    assert "note: the log holds the actuator outputs at 25 Hz only" in said[0] and "act at once" not in said[0]
     rel = _rel(got, {**BIN_TOL, **BIN_GUARD})
     assert all(rel[k] < BIN_TOL[k] for k in BIN_TOL), rel
     assert all(rel[k] < BIN_GUARD[k] for k in BIN_GUARD), rel

@@ -151,6 +151,7 @@ def test_attach_serves_an_ardupilot_the_user_started(fmu_path: Path, tmp_path: P
     stdout, stderr = bridge.communicate(timeout=60)
     assert bridge.returncode == 0, stdout + stderr
     assert "sent no servo packet for 3 s: done" in stdout
+    assert "ArduPilot's log is in the logs/ folder of the ArduPlane you started" in stdout
     r = read_result(out)
     assert r["time"][-1] > 15.0
     assert np.all(r["phase"] == CODES["ground"])

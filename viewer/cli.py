@@ -87,7 +87,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     host = "localhost" if args.host in ("127.0.0.1", "0.0.0.0", "") else args.host
     for t in trajs:
         print(f"viewer: showing {t.name} ({t.n} samples, {t.duration:.2f} s)")
-    print(f"viewer: open http://{host}:{server.get_port()}", flush=True)
+    from .live import port_note
+
+    print(f"viewer: open http://{host}:{server.get_port()}{port_note(args.port, server.get_port())}", flush=True)
     try:
         while True:
             time.sleep(3600)

@@ -29,6 +29,11 @@ from .vehicle import VehicleGeometry
 PUSH_PERIOD = 0.1  # s of wall time between two updates of the tabs
 
 
+def port_note(asked: int, got: int) -> str:
+    """" (port 8080 is in use)" when viser moved to another port, else ""."""
+    return "" if asked == got else f" (port {asked} is in use)"
+
+
 class LiveViewer:
     """A viser server whose last run grows with the rows of a flight being simulated."""
 
@@ -36,6 +41,7 @@ class LiveViewer:
                  name: str = "live flight", envelope: Envelope | None = None, realtime: bool = True,
                  others: list | None = None, verbose: bool = True) -> None:
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.asked_port = port
         self.geom = geom
         self.params = dict(params)
         self.name = name
@@ -60,6 +66,11 @@ class LiveViewer:
     @property
     def url(self) -> str:
         return f"http://{self.server.get_host()}:{self.server.get_port()}"
+
+    @property
+    def port_note(self) -> str:
+        """What to tell the user when the asked port was taken (viser then serves on the next free one)."""
+        return port_note(self.asked_port, self.server.get_port())
 
     def wait_for_browser(self, timeout: float | None = None) -> bool:
         """Block until a browser tab is connected (True), or until ``timeout`` s passed (False)."""

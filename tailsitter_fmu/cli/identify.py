@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     margin = DEFAULT_MARGIN if args.pd_margin is None else args.pd_margin
     out, report_path, plot_path = _outputs(args)
     try:
+        notes: list[str] = []
         if args.source_kind == "windtunnel":
             from ..identify import campaign, windtunnel as mod
 
@@ -101,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
 
             window = DEFAULT_WINDOW if args.filter_window is None else args.filter_window
             flights = [read_flight(p, mixer=args.mixer, rate=args.rate) for p in args.logs]
+            notes = [n for f in flights for n in f.notes if n not in notes]
+            if params["actuator_dynamics"] == 0 and any(Path(p).suffix.lower() in (".bin", ".ulg") for p in args.logs):
+                notes.append("the logged actuator commands were taken to act at once (actuator_dynamics = 0, the "
+                             "paper's model); a real vehicle's propellers and servos lag, and so do ArduPilot SITL's "
+                             "flying this model: add --set actuator_dynamics=1 with their tau_omega, tau_delta "
+                             "(docs/identification.md)")
             res = mod.identify(flights, params, fix=args.fix, free=args.free, window=window, t0=args.t0,
                                t1=args.t1, margin=margin, sources=list(args.logs))
             header = [f"identified by: tailsitter-fmu identify flight {' '.join(args.logs)}", f"given values: {src}"]
@@ -116,5 +123,7 @@ def run(args: argparse.Namespace) -> int:
         f.write(text)
     write_parameters(out, parameter_text(res.fit, res.params, extra, with_report))
     print("\n".join(text.splitlines()[:len(res.fit.names) + 8]))
+    for n in notes:
+        print(f"note: {n}")
     print(f"wrote {out}, {report_path}, {plot_path}")
     return 0

@@ -95,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
     written = False
     try:
         if live is not None:
-            print(f"live view: open {live.url} (the flight starts when a browser tab is connected)", flush=True)
+            print(f"live view: open {live.url}{live.port_note} (the flight starts when a browser tab is connected)",
+                  flush=True)
             live.wait_for_browser()
         try:
             res = run_scenario(sc, fmu=fmu, params=extra, progress=not args.no_progress and live is None,

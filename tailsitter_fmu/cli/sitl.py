@@ -32,8 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "'circuit': the shipped take-off, transition, circuit and landing)")
     a.add_argument("--out", default="sitl.csv", metavar="FILE.csv",
                    help="the flight as a result CSV (default sitl.csv); ArduPilot's log beside it as FILE.bin")
-    a.add_argument("--ardupilot", metavar="PATH", help="ArduPlane SITL binary (default: $TAILSITTER_ARDUPLANE, "
-                   "arduplane on PATH, or the shared build beside the checkout)")
+    a.add_argument("--ardupilot", metavar="PATH", help="ArduPlane SITL binary, or an ArduPilot checkout with "
+                   "build/sitl/bin/arduplane (default: $TAILSITTER_ARDUPLANE, arduplane on PATH, or the shared "
+                   "build beside the checkout)")
     a.add_argument("--attach", action="store_true", help="do not start ArduPlane: serve one started elsewhere")
     a.add_argument("--defaults", action="append", default=[], metavar="PARM",
                    help="ArduPilot parameter file (repeatable; default: the MAVion's mavion.parm)")
@@ -60,7 +61,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     a.add_argument("--export", metavar="DIR", help="write the shipped mavion.parm, mavion-mixer.toml and "
                    "circuit.waypoints into DIR (for your own sim_vehicle.py) and exit")
     live = a.add_argument_group("live view")
-    live.add_argument("--live", action="store_true", help="show the flight in the web viewer while it flies")
+    live.add_argument("--live", action="store_true", help="show the flight in the web viewer while it flies; "
+                      "after the flight the viewer keeps serving it until Ctrl-C, then the exit status is the "
+                      "flight's (leave --live out in scripts)")
     live.add_argument("--port", type=int, default=8080, help="viewer port (default 8080)")
     live.add_argument("--host", default="127.0.0.1", help="viewer interface (default 127.0.0.1)")
     return p
@@ -163,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         start = start_values(cfg)
         if args.live:
             live = _live(args, start, out)
-            print(f"live view: {live.url}", flush=True)
+            print(f"live view: {live.url}{live.port_note}", flush=True)
 
             def feed(rows: np.ndarray) -> None:
                 arr = np.empty(rows.shape[0], dtype=[(c, float) for c in RECORD_COLUMNS])
@@ -182,7 +185,9 @@ def run(args: argparse.Namespace) -> int:
         for line in result.summary.lines():
             print(line)
     if len(result.rows):
-        print(f"wrote {out}" + (f" and ArduPilot's log {result.log}" if result.log else ""))
+        print(f"wrote {out}" + (f" and ArduPilot's log {result.log}" if result.log else
+                                (" (ArduPilot's log is in the logs/ folder of the ArduPlane you started)"
+                                 if args.attach else "")))
     if result.error:
         print(f"error: {result.error}", file=sys.stderr)
     if live is not None:

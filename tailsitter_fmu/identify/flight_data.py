@@ -323,9 +323,11 @@ def read_flight(path: str | Path, mixer: object = None, rate: float | None = Non
             out.notes += ("the log names no low-pass filter of its IMU columns: they are taken as undelayed",)
         if info.actuator_hz < SLOW_ACTUATOR_LOG_HZ:
             out.notes += (f"the log holds the actuator outputs at {info.actuator_hz:.3g} Hz only: between its samples "
-                          "they are interpolated, and the estimates resting on fast actuator motion (the roll axis: "
-                          "Jxx, phi_mw_p, km, xi_f; the lift's split: Cla) can be off by more than their intervals "
-                          "(docs/identification.md: 10-27 % from ArduPilot's 25 Hz RCOU in SITL)",)
+                          "they are interpolated, an error the intervals (the noise's only) do not contain, so that "
+                          "every estimate can be several of its standard errors off. ArduPilot SITL's 25 Hz RCOU "
+                          "gave the drag, side force, thrust and xi_m to a few %, Jyy, Jzz and phi_mw_r within "
+                          "10 %, the roll axis (Jxx, phi_mw_p, km, xi_f) and Cla 10-27 % off, phi_mw_q undetermined "
+                          "(docs/identification.md)",)
         return out
     raise IdentificationError(f"flight log {str(p)!r}: unknown kind {suffix or '(no suffix)'!r} (a .csv result, "
                               "an ArduPilot .bin or a PX4 .ulg)")
