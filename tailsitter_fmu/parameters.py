@@ -83,6 +83,9 @@ def load_parameter_file(path: str | Path) -> dict[str, float]:
         text = p.read_text(encoding="utf-8")
     except OSError as e:
         raise ParameterError(f"cannot read parameter file {str(p)!r}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise ParameterError(f"parameter file {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
+                             f"0x{e.object[e.start]:02x}") from None
     try:
         data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
     except (ValueError, tomllib.TOMLDecodeError) as e:

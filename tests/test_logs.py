@@ -226,14 +226,21 @@ def test_bin_without_a_source_is_refused_naming_it(ardupilot_flight, tmp_path: P
         read_log(f)
 
 
-def test_bin_damaged_files_are_refused(ardupilot_flight, tmp_path: Path) -> None:
+def test_bin_damaged_files_are_refused(ardupilot_flight, tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
+    """Refused naming the file and the damage; what pymavlink's compiled indexer prints about it (straight
+    to file descriptor 2) goes into the message, not onto the user's terminal."""
     data = ardupilot_flight.bin.read_bytes()
     cases = {"empty.bin": b"", "text.bin": b"time,pos_n\n0,1\n", "zeros.bin": bytes(4096),
              "middle.bin": data[: len(data) // 2] + bytes(2000) + data[len(data) // 2:]}
+    capfd.readouterr()
     for name, content in cases.items():
         (tmp_path / name).write_bytes(content)
-        with pytest.raises(LogError, match=name.replace(".", r"\.")):
+        with pytest.raises(LogError, match=name.replace(".", r"\.")) as e:
             read_log(tmp_path / name)
+        if name == "middle.bin":
+            assert "a damaged DataFlash log: bad header" in str(e.value), e.value
+    said = capfd.readouterr()
+    assert said.err == "" and said.out == "", said
     with pytest.raises(LogError, match="no such file"):
         read_log(tmp_path / "absent.bin")
 
@@ -380,6 +387,10 @@ def test_ulog_actuator_map_file_errors_are_named(tmp_path: Path) -> None:
         f.write_text(default_map_text().replace(old, new, 1))
         with pytest.raises(LogError, match=msg):
             load_actuator_map(f)
+    f = tmp_path / "binary.toml"
+    f.write_bytes(b"\xff\xfe\x00bad")
+    with pytest.raises(LogError, match=r"binary.toml' is not a text \(UTF-8\) file: byte 0 is 0xff"):
+        load_actuator_map(f)
 
 
 # --- the viewer -----------------------------------------------------------------------------------

@@ -59,6 +59,42 @@ def test_no_ardupilot_binary_is_refused_before_anything_starts(tmp_path: Path, f
     assert not out.exists()
 
 
+def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_starts(tmp_path: Path,
+                                                                                     fmu_path: Path) -> None:
+    """--out named like ArduPilot's log, --out (or the log beside it) over one of the run's own input
+    files, a file that is not text, an empty --mission, a directory that is no ArduPilot checkout: each a
+    one-line error naming it, exit 2, no traceback, and the files untouched."""
+    from tailsitter_fmu.sitl.mixer import default_mixer_text
+
+    mix = tmp_path / "mix.toml"
+    mix.write_text(default_mixer_text())
+    settings = tmp_path / "f.bin"
+    settings.write_text("[wind]\nspeed = 1.0\n")
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00bad")
+    before = {p: p.read_bytes() for p in (mix, settings, binary)}
+    cases = [
+        (["--mission", "circuit", "--out", tmp_path / "flight.bin"],
+         "--out '" + str(tmp_path / "flight.bin") + "': ArduPilot's log is written beside the CSV as flight.bin"),
+        (["--mission", "circuit", "--mixer", mix, "--out", mix], "is one of the run's inputs"),
+        (["--mission", "circuit", "--settings", settings, "--out", tmp_path / "f.csv"],
+         "the log beside --out '" + str(tmp_path / "f.bin") + "' is one of the run's inputs"),
+        (["--mission", "circuit", "--mixer", binary], "mixer file '" + str(binary) + "' is not a text (UTF-8) file: "
+         "byte 0 is 0xff"),
+        (["--mission", "circuit", "--params", binary], "parameter file '" + str(binary) + "' is not a text (UTF-8) "
+         "file"),
+        (["--mission", ""], "--mission '': name a waypoint file"),
+        (["--mission", "circuit", "--ardupilot", tmp_path], "is a directory without arduplane or "
+         "build/sitl/bin/arduplane"),
+    ]
+    for args, words in cases:
+        r = run_cli(*args, "--fmu", fmu_path, "-I", instance(2), "--startup-timeout", "5")
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+        assert "started" not in r.stdout, (args, r.stdout)
+    assert {p: p.read_bytes() for p in before} == before
+    assert not (tmp_path / "f.csv").exists() and not (tmp_path / "flight.bin").exists()
+
+
 def test_an_ardupilot_that_does_not_start_is_reported_with_what_it_printed(tmp_path: Path, fmu_path: Path) -> None:
     b = fake(tmp_path, 'print("fatal: cannot open eeprom.bin"); sys.exit(3)\n')
     out = tmp_path / "f.csv"

@@ -55,6 +55,9 @@ def test_the_mixer_matches_the_parameter_file_s_servo_functions() -> None:
     (lambda d: d["delta1"].pop("pwm_trim"), ["[delta1] lacks 'pwm_trim'"]),
     (lambda d: d["delta1"].update(trim=1500), ["[delta1] has unknown key 'trim'"]),
     (lambda d: d.update(accept=[2000, 1000]), ["accept = [2000, 1000]"]),
+    (lambda d: d["delta1"].update(deflection=1e9), ["[delta1] deflection = 1e+09 rad must be > 0 and at most pi/2"]),
+    (lambda d: d["omega2"].update(omega_at_max=1e30), ["[omega2] omega_at_max = 1e+30 rad/s must be > 0 and at most "
+                                                      "10000 rad/s"]),
 ])
 def test_bad_mixer_files_are_refused_naming_the_problem(change, words) -> None:
     import copy
@@ -78,6 +81,9 @@ def test_an_unreadable_mixer_file_is_named(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text("[omega1\n")
     with pytest.raises(MixerError, match="is malformed"):
         load_mixer(tmp_path / "bad.toml")
+    (tmp_path / "binary.toml").write_bytes(b"[omega1]\n\x87\xff")
+    with pytest.raises(MixerError, match=r"binary.toml' is not a text \(UTF-8\) file: byte 9 is 0x87"):
+        load_mixer(tmp_path / "binary.toml")
 
 
 def test_the_shipped_circuit_takes_off_flies_a_few_hundred_metres_and_lands_at_home() -> None:
@@ -106,6 +112,12 @@ def test_the_shipped_circuit_takes_off_flies_a_few_hundred_metres_and_lands_at_h
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t99999\t0\t0\t0\t0\t0\t0\t15\t1\n", ["unknown MAVLink command 99999"]),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t16\t0\t0\t0\t0\t95\t0\t15\t1\n", ["latitude 95"]),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t16\t0\t0\t0\t0\tnan\t0\t15\t1\n", ["not finite"]),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t16\t1e40\t0\t0\t0\t43.5\t1.4\t15\t1\n",
+     [":3:", "p1 = 1e+40 does not fit a MAVLink float"]),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t16\t0\t0\t0\t0\t43.5\t1.4\t1e12\t1\n",
+     [":3:", "altitude 1e+12 m is beyond the +-83000 m ArduPilot can hold"]),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t-1e6\t1\n1\t0\t3\t16\t0\t0\t0\t0\t43.5\t1.4\t15\t1\n",
+     [":2:", "altitude -1e+06 m"]),
 ])
 def test_bad_waypoint_files_are_refused_naming_the_line(tmp_path: Path, text: str, words: list[str]) -> None:
     p = tmp_path / "m.waypoints"

@@ -144,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     except (ScenarioError, ParameterError) as e:
         raise UserError(str(e)) from None
     mission = args.mission
+    if mission is not None and not mission.strip():
+        raise UserError("--mission '': name a waypoint file, or 'circuit' for the shipped one")
     if mission == "circuit":
         from ..sitl.flight import data_file
 
@@ -155,6 +157,12 @@ def run(args: argparse.Namespace) -> int:
     if lib is None:
         raise UserError("the compiled bridge (tsloop) is not available for this platform")
     out = Path(args.out)
+    from ..sitl.flight import check_outputs
+
+    try:
+        check_outputs(out, [args.settings, args.params])
+    except SitlError as e:
+        raise UserError(str(e)) from None
     cfg = Config(fmu=fmu, loop_library=lib, ardupilot=Path(args.ardupilot) if args.ardupilot else None,
                  attach=args.attach, defaults=tuple(Path(d) for d in args.defaults),
                  mixer=Path(args.mixer) if args.mixer else None, mission=Path(mission) if mission else None,

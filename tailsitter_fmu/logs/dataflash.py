@@ -11,6 +11,9 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +27,33 @@ _NUMPY = {"a": ("<i2", (32,)), "b": ("i1", None), "B": ("u1", None), "g": ("<f2"
           "N": ("S16", None), "Z": ("S64", None), "c": ("<i2", 0.01), "C": ("<u2", 0.01), "e": ("<i4", 0.01),
           "E": ("<u4", 0.01), "L": ("<i4", 1e-7), "d": ("<f8", None), "M": ("i1", None), "q": ("<i8", None),
           "Q": ("<u8", None)}
+
+
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[io.StringIO]:
+    """Everything written to standard error meanwhile, Python's and C's alike (pymavlink's compiled
+    indexer prints "bad header ..." straight to file descriptor 2), into the StringIO yielded (filled in
+    when the block ends), not onto the user's terminal."""
+    out = io.StringIO()
+    sys.stderr.flush()
+    fd = 2   # C's stderr, whatever Python's sys.stderr is (pytest's, an IDE's console)
+    try:
+        saved = os.dup(fd)
+    except OSError:   # no file descriptor 2 (a GUI program on Windows)
+        with contextlib.redirect_stderr(out):
+            yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            with contextlib.redirect_stderr(out):
+                yield out
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            out.write(tmp.read().decode("utf-8", "replace"))
 
 
 class DataFlash:
@@ -47,8 +77,7 @@ class DataFlash:
                            "message (bytes A3 95 80)")
         try:
             # DFReader reports damage on stderr and carries on: keep what it says for the error message
-            err = io.StringIO()
-            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            with _stderr_captured() as err, contextlib.redirect_stdout(io.StringIO()):
                 self._r = DFReader.DFReader_binary(self.path, zero_time_base=False)
         except Exception as e:  # DFReader raises whatever its parser meets in a corrupt file
             raise LogError(f"{self.path}: a corrupt DataFlash log ({type(e).__name__}: {e})") from None

@@ -131,6 +131,9 @@ def load_actuator_map(path: str | Path | None = None) -> ActuatorMap:
         text = p.read_text(encoding="utf-8")
     except OSError as e:
         raise LogError(f"cannot read actuator map {str(p)!r}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise LogError(f"actuator map {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
+                       f"0x{e.object[e.start]:02x}") from None
     try:
         return parse_actuator_map(tomllib.loads(text), str(p))
     except tomllib.TOMLDecodeError as e:

@@ -44,6 +44,10 @@ def find_binary(path: str | Path | None = None) -> Path:
                     if (p / sub).is_file():
                         p = p / sub
                         break
+                else:
+                    raise ArduPilotError(f"{why} = {str(cand)!r} is a directory without arduplane or "
+                                         "build/sitl/bin/arduplane (give the ArduPlane SITL binary, or an ArduPilot "
+                                         "checkout where ./waf plane has built it)")
             if not p.is_file():
                 raise ArduPilotError(f"{why} = {str(cand)!r}: no such file (give the ArduPlane SITL binary, e.g. "
                                      "ardupilot/build/sitl/bin/arduplane)")

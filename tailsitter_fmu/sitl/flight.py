@@ -120,6 +120,24 @@ def start_values(cfg: Config) -> dict[str, float]:
     return p
 
 
+def check_outputs(out: Path, inputs: list) -> None:
+    """The result CSV ``out`` and ArduPilot's log beside it (``out`` with ``.bin``) can be written, and
+    neither is the log itself nor one of the run's ``inputs`` (paths or None): a run never writes over
+    what it reads."""
+    if out.suffix.lower() == ".bin":
+        raise SitlError(f"--out {str(out)!r}: ArduPilot's log is written beside the CSV as {out.stem}.bin; name the "
+                        "CSV FILE.csv")
+    log = out.with_suffix(".bin")
+    check_writable(out)
+    check_writable(log)
+    written = {out.resolve(): out, log.resolve(): log}
+    for p in inputs:
+        if p is not None and Path(p).resolve() in written:
+            w = written[Path(p).resolve()]
+            raise SitlError(f"{'--out' if w == out else 'the log beside --out'} {str(w)!r} is one of the run's inputs "
+                            f"({str(p)!r}): choose another --out")
+
+
 def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
     """Every check that needs nothing started: (binary, mission items, mixer, start values)."""
     binary = None if cfg.attach else find_binary(cfg.ardupilot)
@@ -130,8 +148,7 @@ def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
         if not Path(d).is_file():
             raise SitlError(f"ArduPilot parameter file {str(d)!r} does not exist")
     if cfg.out is not None:
-        check_writable(cfg.out)
-        check_writable(cfg.out.with_suffix(".bin"))
+        check_outputs(cfg.out, [cfg.mission, cfg.mixer, cfg.fmu, *cfg.defaults])
     if not 0 <= cfg.instance <= 100:
         raise SitlError(f"instance {cfg.instance} must be within 0 to 100 (ports 5760 + 10 N, 9002 + 10 N)")
     tcp, udp = ports(cfg.instance)

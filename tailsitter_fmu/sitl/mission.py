@@ -22,6 +22,11 @@ GLOBAL_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
                  mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
 
 
+FLOAT32_MAX = 3.4028234663852886e38   # MISSION_ITEM_INT's params and z are float32 on the wire
+ALT_MAX_M = 83000.0   # ArduPilot's Location keeps the altitude in int32 cm: it refuses |alt| beyond this
+PARAM_NAMES = ("p1", "p2", "p3", "p4", "lat", "lon", "alt")
+
+
 class MissionError(ValueError):
     """A waypoint file that cannot be flown; the message names the file and line."""
 
@@ -78,6 +83,14 @@ def parse(text: str, source: str = "<mission>") -> list[Item]:
             raise MissionError(f"{source}:{n}: a field is not a number: {ln!r}") from None
         if not all(math.isfinite(v) for v in vals):
             raise MissionError(f"{source}:{n}: a field is not finite: {ln!r}")
+        big = [k for k, v in enumerate(vals[:4] + vals[6:]) if abs(v) > FLOAT32_MAX]
+        if big:
+            k = (0, 1, 2, 3, 6)[big[0]]
+            raise MissionError(f"{source}:{n}: {PARAM_NAMES[k]} = {vals[k]:g} does not fit a MAVLink float "
+                               f"(at most {FLOAT32_MAX:.4g})")
+        if not abs(vals[6]) < ALT_MAX_M:
+            raise MissionError(f"{source}:{n}: altitude {vals[6]:g} m is beyond the +-{ALT_MAX_M:g} m ArduPilot "
+                               "can hold")
         if seq != len(items):
             raise MissionError(f"{source}:{n}: item number {seq}, expected {len(items)}")
         if cmd not in mavlink.enums["MAV_CMD"]:

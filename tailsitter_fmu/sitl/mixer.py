@@ -38,6 +38,8 @@ import numpy as np
 INPUTS = ("omega1", "omega2", "delta1", "delta2")
 MAX_SERVO = 32
 DEFAULT_ACCEPT = (800.0, 2200.0)
+OMEGA_AT_MAX_LIMIT = 10000.0      # rad/s: beyond any propeller a tail sitter carries
+DEFLECTION_LIMIT = math.pi / 2.0  # rad: an elevon at full deflection, at most square to the wing
 THROTTLE_KEYS = {"servo", "pwm_min", "pwm_max", "omega_at_max", "direction", "accept"}
 ELEVON_KEYS = {"servo", "pwm_trim", "pwm_range", "deflection", "sign", "accept"}
 
@@ -133,8 +135,9 @@ def _channel(src: str, name: str, t: object, accept: tuple[float, float]) -> Cha
         d = _sign(src, name, "direction", t["direction"])
         if not p1 > p0:
             raise MixerError(f"{src}: [{name}] pwm_max = {p1:g} must be above pwm_min = {p0:g}")
-        if not w > 0.0:
-            raise MixerError(f"{src}: [{name}] omega_at_max = {w:g} rad/s must be > 0")
+        if not 0.0 < w <= OMEGA_AT_MAX_LIMIT:
+            raise MixerError(f"{src}: [{name}] omega_at_max = {w:g} rad/s must be > 0 and at most "
+                             f"{OMEGA_AT_MAX_LIMIT:g} rad/s (about 95,000 rpm)")
         ends = sorted((0.0, d * w))
         return Channel(name, servo, p0, d * w / (p1 - p0), ends[0], ends[1], lo_ok, hi_ok)
     trim, rng = _number(src, f"[{name}] pwm_trim", t["pwm_trim"]), _number(src, f"[{name}] pwm_range", t["pwm_range"])
@@ -142,8 +145,8 @@ def _channel(src: str, name: str, t: object, accept: tuple[float, float]) -> Cha
     s = _sign(src, name, "sign", t["sign"])
     if not rng > 0.0:
         raise MixerError(f"{src}: [{name}] pwm_range = {rng:g} us must be > 0")
-    if not defl > 0.0:
-        raise MixerError(f"{src}: [{name}] deflection = {defl:g} rad must be > 0")
+    if not 0.0 < defl <= DEFLECTION_LIMIT:
+        raise MixerError(f"{src}: [{name}] deflection = {defl:g} rad must be > 0 and at most pi/2 (90 deg)")
     return Channel(name, servo, trim, s * defl / rng, -defl, defl, lo_ok, hi_ok)
 
 
@@ -179,6 +182,9 @@ def load_mixer(path: str | Path | None = None) -> Mixer:
         text = p.read_text(encoding="utf-8")
     except OSError as e:
         raise MixerError(f"cannot read mixer file {str(p)!r}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise MixerError(f"mixer file {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
+                         f"0x{e.object[e.start]:02x}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
