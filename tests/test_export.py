@@ -291,6 +291,24 @@ def test_command_exports_and_refuses_bad_values_naming_them(base, tmp_path: Path
         assert not (tmp_path / "Bad.fmu").exists() and not list(tmp_path.glob("*.tmp"))
 
 
+def test_a_reader_that_leaves_early_ends_the_command_quietly(base, tmp_path: Path) -> None:
+    """`tailsitter-fmu export ... | head -1`: the pipe closes before the command's report is written; the
+    export is complete, the exit status is SIGPIPE's 141, and no traceback. (``--fmi3`` and its token's
+    name: instantiationToken, not GUID.)"""
+    p = tmp_path / "vehicle.toml"
+    p.write_text("mass = 0.61\nCla = 5.4\n")
+    proc = subprocess.Popen([sys.executable, "-m", "tailsitter_fmu", "export", "--params", str(p), "--out", "My.fmu",
+                             "--base", str(base[1]), "--fmi3"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()   # the reader is gone before the first line
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 141 and "Traceback" not in err and err == "", err
+    assert read_model_description(str(tmp_path / "My.fmu")).fmiVersion == "3.0"
+    r = _cli("--params", str(p), "--out", "Again.fmu", "--base", str(base[1]), "--fmi3", cwd=tmp_path)
+    assert r.returncode == 0 and "FMI 3.0, instantiationToken {" in r.stdout, r.stdout
+
+
 def test_an_export_is_not_a_base(exported, tmp_path: Path) -> None:
     with pytest.raises(ExportError, match="already an exported FMU"):
         export_fmu({}, exported[0], tmp_path / "again.fmu")

@@ -307,3 +307,29 @@ def test_cli_compares_several_runs_and_refuses_too_many(tmp_path: Path, good_csv
     assert r.returncode == 2 and "at most 8" in r.stderr and not (tmp_path / "nine.html").exists()
     r = run_cli(str(good_csv), str(tmp_path / "missing.csv"))
     assert r.returncode == 2 and "missing.csv" in r.stderr and "does not exist" in r.stderr
+
+
+def test_cli_says_when_its_port_was_taken(good_csv: Path) -> None:
+    """viser serves on the next free port when the asked one is in use: the viewer says so, so that
+    the user does not open someone else's server on the port they asked for."""
+    import socket
+
+    held = socket.socket()
+    held.bind(("127.0.0.1", 0))
+    held.listen(1)
+    port = held.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "viewer", str(good_csv), "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = ""
+        for _ in range(20):
+            line = proc.stdout.readline()
+            if line.startswith("viewer: open") or not line:
+                break
+        got = int(line.split("http://localhost:")[1].split()[0])
+        assert got != port and line.rstrip().endswith(f"(port {port} is in use)"), line
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+        held.close()

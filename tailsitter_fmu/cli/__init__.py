@@ -30,6 +30,14 @@ def cli_default_fmu() -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:   # `tailsitter-fmu ... | head`: the reader left; what it read is complete
+        _quiet_stdout()
+        return 141            # as a shell reports a command ended by SIGPIPE
+
+
+def _main(argv: list[str] | None) -> int:
     prog = "tailsitter-fmu" if Path(sys.argv[0]).stem == "tailsitter-fmu" else "python -m tailsitter_fmu"
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -53,3 +61,15 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ParameterError, OutputPathError, EnvelopeFileError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+
+
+def _quiet_stdout() -> None:
+    """Point standard output at the null device, so that the interpreter's flush at exit does not fail
+    again on the closed pipe (the Python documentation's recipe for SIGPIPE)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass

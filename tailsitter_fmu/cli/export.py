@@ -73,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
         out.unlink(missing_ok=True)
         raise UserError(f"--base {args.base}: an FMI {r.fmi_version}.0 FMU, but FMI {'3.0' if args.fmi3 else '2.0'} "
                         "was asked")
-    print(f"wrote {r.path} (FMI {r.fmi_version}.0, GUID {r.token}; binaries: {', '.join(r.platforms) or 'none'})")
+    token = "GUID" if r.fmi_version == 2 else "instantiationToken"
+    print(f"wrote {r.path} (FMI {r.fmi_version}.0, {token} {r.token}; binaries: {', '.join(r.platforms) or 'none'})")
     from ..variables import BY_NAME
 
     for k, (d, v) in sorted(r.changed.items()):
