@@ -198,11 +198,12 @@ PX4_TOL = dict(Cd0=1e-3, Cy0=1e-3, Cla=2e-2, ac_offset=1e-2, xi_f=3e-2, kf=1e-3,
 
 
 def _px4_log(lags_csv: Path, path: Path, topics=None, swapped: bool = False, params=None,
-             disarmed: bool = False) -> Path:
+             disarmed: bool = False, edit=None) -> Path:
     """The flight as a PX4 tail sitter logs it (tests/ulog_writer.py): one sample in 25 lost (uneven
     times), the attitude and the position at half the rate (50 Hz); as actuator commands the actuators
     acting on the airframe (as ESC telemetry and servo feedback give them), the motors on the outputs
-    of SWAPPED_MAP if ``swapped``; ``disarmed``: the whole log disarmed (on the ground)."""
+    of SWAPPED_MAP if ``swapped``; ``disarmed``: the whole log disarmed (on the ground); ``edit``: a
+    function that changes the columns before they are logged."""
     from ulog_writer import TOPICS, tailsitter_samples, write_ulog
 
     fw = dict(read_flight(lags_csv))
@@ -210,6 +211,8 @@ def _px4_log(lags_csv: Path, path: Path, topics=None, swapped: bool = False, par
         fw[a] = fw[f"{a}_act"]
     if swapped:     # motor 1 right, motor 2 left: the default map reads them the wrong way round
         fw["omega1"], fw["omega2"] = -fw["omega2"], -fw["omega1"]
+    if edit is not None:
+        edit(fw)
     n = fw["time"].size
     logged = np.ones(n, dtype=bool)
     logged[np.random.default_rng(20).choice(np.arange(5, n - 5), n // 25, replace=False)] = False
@@ -298,3 +301,185 @@ def test_log_problems_are_named(lags_csv: Path, tmp_path: Path) -> None:
         assert words in err.getvalue() and err.getvalue().startswith("error: "), err.getvalue()
         assert len(err.getvalue().strip().splitlines()) == 1
         assert not out.exists()
+
+
+def _cli(argv: list[str]) -> tuple[int, str]:
+    """(exit status, stderr) of the command, run here, with every warning an error (no RuntimeWarning)."""
+    import warnings
+
+    err = io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        warnings.simplefilter("error")
+        rc = main(argv)
+    return rc, err.getvalue()
+
+
+def _nothing_written(directory: Path, stem: str = "v") -> bool:
+    return not any((directory / f"{stem}{suffix}").exists() for suffix in (".toml", ".report.txt", ".fit.png"))
+
+
+def _edit_csv(src: Path, dst: Path, line: int, values: dict[str, str]) -> float:
+    """``src`` with the fields ``values`` of the file's ``line`` replaced, as ``dst``; the time of that line."""
+    lines = src.read_text().splitlines()
+    header = [h.strip('"') for h in lines[0].split(",")]
+    fields = lines[line - 1].split(",")
+    for k, v in values.items():
+        fields[header.index(k)] = v
+    lines[line - 1] = ",".join(fields)
+    dst.write_text("\n".join(lines) + "\n")
+    return float(fields[header.index("time")])
+
+
+QUAT_ZERO = {f"quat_{c}": "0" for c in "wxyz"}
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"omega1": "1e12"}, "column omega1 = 1e+12 rad/s is beyond physical reason: |omega1| must be at most 10000 rad/s"),
+    ({"omega2_act": "-3e4"}, "column omega2_act = -30000 rad/s is beyond physical reason"),
+    ({"delta2": "-10"}, "column delta2 = -10 rad is beyond physical reason: |delta2| must be at most 3.14159 rad"),
+    ({"accel_x": "1e200"}, "column accel_x = 1e+200 m/s2 is beyond physical reason: |accel_x| must be at most 10000"),
+    ({"p": "-5e3"}, "column p = -5000 rad/s is beyond physical reason: |p| must be at most 1000 rad/s"),
+    ({"vel_d": "1e9"}, "column vel_d = 1e+09 m/s is beyond physical reason: |vel_d| must be at most 1000 m/s"),
+    ({"wind_e": "2e3"}, "column wind_e = 2000 m/s is beyond physical reason"),
+    (QUAT_ZERO, "the attitude quaternion (quat_w, quat_x, quat_y, quat_z) = (0, 0, 0, 0) has norm 0, not 1"),
+    ({"quat_w": "2"}, "has norm 2.1"),
+])
+@pytest.mark.parametrize("rate", [None, "50"])
+def test_a_flight_value_beyond_physical_reason_is_refused(turn_csv: Path, tmp_path: Path, values, words,
+                                                          rate) -> None:
+    """One absurd sample (QA: omega1 = 1e12 gave exit 0 and Jyy 5 % off; accel_x = 1e200 an overflow
+    warning and a misleading "cannot determine xi_f"; a zero quaternion a RuntimeWarning and "cannot
+    determine Cd0, ...") is refused before the fit, at its own sample (also when the CSV is resampled:
+    ``--rate``): exit 2, one line naming the file, the time, the column and the value; nothing written;
+    no warning."""
+    bad = tmp_path / "bad.csv"
+    t = _edit_csv(turn_csv, bad, 1000, values)
+    rc, err = _cli(["identify", "flight", str(bad), "--out", str(tmp_path / "v.toml")]
+                   + (["--rate", rate] if rate else []))
+    assert rc == 2, err
+    assert err.startswith(f"error: {bad}: at t = {t:g} s, ") and words in err, err
+    assert len(err.strip().splitlines()) == 1 and _nothing_written(tmp_path)
+
+
+def test_the_flight_bounds_accept_real_flights(turn_csv: Path, lags_csv: Path) -> None:
+    """The simulated flights are read and pass the bounds, their values a tenth of them at most (the
+    quaternion unit to round-off)."""
+    from tailsitter_fmu.identify import bounds
+
+    for path in (turn_csv, lags_csv):
+        cols = read_flight(path)
+        bounds.check_flight(cols, cols["time"], str(path))
+        for name, b in bounds.FLIGHT.items():
+            assert np.max(np.abs(cols[name])) < 0.1 * b.limit, name
+        q = np.stack([cols[c] for c in bounds.QUATERNION], axis=1)
+        assert np.max(np.abs(np.linalg.norm(q, axis=1) - 1.0)) < 1e-12
+
+
+def test_a_log_value_beyond_physical_reason_is_refused_at_the_log_s_own_sample(lags_csv: Path, tmp_path: Path) -> None:
+    """A PX4 log whose accelerometer has one corrupt sample: named before the log is resampled (its
+    value, not one interpolated from it)."""
+    def corrupt(fw: dict) -> None:
+        fw["accel_z"] = fw["accel_z"].copy()
+        fw["accel_z"][800] = 1e30
+
+    ulg = _px4_log(lags_csv, tmp_path / "corrupt.ulg", edit=corrupt)
+    rc, err = _cli(["identify", "flight", str(ulg), "--out", str(tmp_path / "v.toml")])
+    assert rc == 2 and err.startswith(f"error: {ulg}: at t = "), err
+    assert re.search(r"column accel_[xyz] = -?1e\+30 m/s2 is beyond physical reason", err), err
+    assert f"at t = {30.0 + read_flight(lags_csv)['time'][800]:g} s" in err, err    # the log's clock: 30 s at the start
+    assert _nothing_written(tmp_path)
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda good: "", "the file is empty (no header, no rows)"),
+    (lambda good: "\n\n", "the file is empty (no header, no rows)"),
+    (lambda good: good[0] + "\n", "the file has a header but no data rows"),
+    (lambda good: "\n".join(good[:1501] + [",".join(good[1501].split(",")[:65])] + good[1502:]),
+     "line 1502 has 65 fields, the header has "),
+    (lambda good: "\n".join(good[:1501] + [good[1501] + ",1"] + good[1502:]), "line 1502 has "),
+    (lambda good: "\n".join(good[:1501] + [good[1501].replace(good[1501].split(",")[1], "abc", 1)] + good[1502:]),
+     "line 1502, column 'pos_n': 'abc' is not a number"),
+    (lambda good: "\n".join([good[0].replace('"q"', '"p"')] + good[1:]), "column(s) p appear more than once"),
+    (lambda good: b"\xff\xfe\x00bad", "is not a text (UTF-8) CSV file: byte 0 is 0xff"),
+])
+def test_a_bad_flight_csv_is_refused_naming_the_line_and_column(turn_csv: Path, tmp_path: Path, make, words) -> None:
+    """QA: an empty or header-only CSV said "list index out of range", a short row "could not assign
+    tuple of length 65 to structure with 68 fields." (no line), text "could not convert string to
+    float: 'abc'" (no line, no column)."""
+    text = make(turn_csv.read_text().splitlines())
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(text) if isinstance(text, bytes) else bad.write_text(text)
+    rc, err = _cli(["identify", "flight", str(bad), "--out", str(tmp_path / "v.toml")])
+    assert rc == 2 and err.startswith(f"error: {str(bad)!r}") and words in err, err
+    assert len(err.strip().splitlines()) == 1 and _nothing_written(tmp_path)
+
+
+def test_the_flight_csv_reader_reads_what_read_result_reads(turn_csv: Path) -> None:
+    from tailsitter_fmu.identify.result_csv import read_columns
+    from tailsitter_fmu.simulation import read_result
+
+    ours, theirs = read_columns(turn_csv), read_result(turn_csv)
+    assert list(ours) == list(theirs.dtype.names)
+    assert all(np.array_equal(ours[n], theirs[n]) for n in ours)
+
+
+@pytest.mark.parametrize("log", [b"\xa3\x95\x80\x00 a DataFlash log's first bytes", b"ULog\x01\x12\x35\x01 a ULog's"])
+def test_a_bad_mixer_file_is_named_as_the_mixer_s_not_the_log_s(tmp_path: Path, log: bytes) -> None:
+    """QA: ``--mixer BAD.toml`` (not UTF-8) said "cannot read the log 'o.bin': 'utf-8' codec ...": the
+    mixer is read before the log and its error is its own (a .bin's SITL mixer, a .ulg's actuator map)."""
+    path = tmp_path / ("o.bin" if log.startswith(b"\xa3") else "o.ulg")
+    path.write_bytes(log)
+    (tmp_path / "m.toml").write_bytes(b"\xff\xfe\x00bad")
+    argv = ["identify", "flight", str(path), "--mixer", str(tmp_path / "m.toml"), "--out", str(tmp_path / "v.toml")]
+    rc, err = _cli(argv)
+    assert rc == 2 and "m.toml" in err and "is not a text (UTF-8) file" in err, err
+    assert "cannot read the log" not in err and str(path) not in err, err
+    assert len(err.strip().splitlines()) == 1 and _nothing_written(tmp_path)
+    # a good mixer file: then the log's own error
+    from tailsitter_fmu.sitl.mixer import default_mixer_text
+
+    (tmp_path / "m.toml").write_text(default_mixer_text() if path.suffix == ".bin" else SWAPPED_MAP)
+    rc, err = _cli(argv)
+    assert rc == 2 and f"cannot read the log {str(path)!r}" in err, err
+
+
+def _write_columns(path: Path, cols: dict[str, np.ndarray]) -> None:
+    names = list(cols)
+    rows = np.column_stack([cols[n] for n in names])
+    path.write_text(",".join(f'"{n}"' for n in names) + "\n"
+                    + "".join(",".join(repr(float(x)) for x in row) + "\n" for row in rows))
+
+
+def test_a_fit_that_holds_a_parameter_on_its_bound_says_so(turn_csv: Path, tmp_path: Path) -> None:
+    """One second of the turn (t = 7 to 8 s) with the noise of a real IMU (gyro 0.002 rad/s, accelerometer
+    0.02 m/s2; QA: half an ArduPilot log, 312 samples, gave Cd0 and phi_mw_p on their bounds with
+    standard error 0, a RuntimeWarning in sqrt and exit 0): the fit holds phi_mw_p on phi_mw_p > 0 with
+    no variance left. As Phi's other constraints, the estimate is constrained and says so (issue 20):
+    no warning, "held" instead of a standard error of 0 in the report, the table and the parameter
+    file, the unconstrained value and --fix named, and a note on the command line."""
+    cols = read_flight(turn_csv)
+    keep = (cols["time"] >= 7.0 - 1e-9) & (cols["time"] <= 8.0 + 1e-9)
+    short = {k: v[keep].copy() for k, v in cols.items()}
+    rng = np.random.default_rng(0)
+    for n in ("p", "q", "r"):
+        short[n] += rng.normal(0.0, 0.002, short[n].size)
+    for n in ("accel_x", "accel_y", "accel_z"):
+        short[n] += rng.normal(0.0, 0.02, short[n].size)
+    path = tmp_path / "short.csv"
+    _write_columns(path, short)
+    import warnings
+
+    out = io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stdout(out):
+        warnings.simplefilter("error")
+        rc = main(["identify", "flight", str(path), "--out", str(tmp_path / "v.toml")])
+    said = out.getvalue()
+    assert rc == 0, said
+    assert re.search(r"note: (\w+, )*phi_mw_p(, \w+)* held at their bounds by the constraints, not estimated", said), said
+    report = (tmp_path / "v.report.txt").read_text()
+    assert re.search(r"phi_mw_p .* held +- +at its bound: not estimated", report), report
+    assert "CONSTRAINED" in report and re.search(r"phi_mw_p \(the data alone put it at -[0-9.e-]+\)", report), report
+    assert "--fix phi_mw_p" in report and " 0 " not in report.split("Estimates")[1].split("Correlation")[0].split(
+        "phi_mw_p")[1].splitlines()[0]
+    toml = (tmp_path / "v.toml").read_text()
+    assert re.search(r"phi_mw_p = [0-9.e-]+  # held at its bound by a constraint, not estimated", toml), toml

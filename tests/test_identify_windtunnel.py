@@ -16,13 +16,14 @@ import math
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tailsitter_fmu.cli import main
-from tailsitter_fmu.identify import campaign, synthetic, windtunnel
+from tailsitter_fmu.identify import campaign, regressors, synthetic, windtunnel
 from tailsitter_fmu.identify.catalog import WINDTUNNEL, IdentificationError
 from tailsitter_fmu.identify.constraints import DEFAULT_MARGIN, phi_min_eigenvalue
 from tailsitter_fmu.parameters import check, load_parameter_file, with_overrides
@@ -95,9 +96,10 @@ def test_confidence_intervals_cover_the_truth_at_their_stated_rate(measured) -> 
     (lambda c: c[:, 2].__imul__(0.0), ("Cy0",), "sideslip"),
 ])
 def test_a_campaign_that_cannot_determine_a_parameter_is_refused_naming_it(measured, change, named, words) -> None:
-    cond, wrench, _ = measured
+    cond, _, truth = measured
     c = cond.copy()
     change(c)
+    wrench = _model_wrench(c, truth)       # what the changed campaign would measure
     with pytest.raises(IdentificationError) as e:
         windtunnel.identify(campaign.from_arrays(c, wrench), with_overrides(None, {}))
     msg = str(e.value)
@@ -106,6 +108,12 @@ def test_a_campaign_that_cannot_determine_a_parameter_is_refused_naming_it(measu
     # fixing them makes the same campaign usable, and the rest is still estimated
     fit = windtunnel.identify(campaign.from_arrays(c, wrench), with_overrides(None, {}), fix=list(named)).fit
     assert not set(named) & set(fit.names) and len(fit.names) == 8 - len(named)
+
+
+def _model_wrench(conditions: np.ndarray, params: dict[str, float]) -> np.ndarray:
+    """The model's wrench of a campaign (regressors.py: the FMU's to round-off, tests/test_identify_regressors.py)."""
+    flow = campaign.from_arrays(conditions, np.zeros((conditions.shape[0], 6))).flow()
+    return regressors.wrench(flow, params)
 
 
 def test_a_static_only_campaign_cannot_tell_the_aerodynamics_apart(measured) -> None:
@@ -198,9 +206,14 @@ def test_bad_campaign_files_are_refused_with_one_line_and_nothing_written(tmp_pa
     cases = {
         "missing.csv": ("\n".join(l.replace(",M_z", "") if l.startswith("airspeed") else l for l in good),
                         "missing column(s) M_z"),
-        "text.csv": ("\n".join(good[:10] + [good[10].replace("0.0,", "zero,", 1)] + good[11:]), "is not a number"),
+        "text.csv": ("\n".join(good[:10] + [good[10].replace("0.0,", "zero,", 1)] + good[11:]),
+                     "line 11, column 'airspeed': 'zero' is not a number"),
         "negative.csv": ("\n".join(good[:10] + ["-1" + good[10][3:]] + good[11:]), "airspeed = -1 m/s"),
-        "fields.csv": ("\n".join(good[:10] + [good[10] + ",3"] + good[11:]), "14 fields, the header has 13"),
+        "fields.csv": ("\n".join(good[:10] + [good[10] + ",3"] + good[11:]),
+                       "line 11 has 14 fields, the header has 13"),
+        "short.csv": ("\n".join(good[:10] + [good[10].rsplit(",", 2)[0]] + good[11:]),
+                      "line 11 has 11 fields, the header has 13"),
+        "header.csv": ("\n".join(good[:7]), "the file has a header but no measurement rows"),
         "nan.csv": ("\n".join(good[:10] + [good[10].replace("0.0,", "nan,", 1)] + good[11:]), "is not finite"),
         "empty.csv": ("# nothing\n", "empty"),
     }
@@ -211,7 +224,7 @@ def test_bad_campaign_files_are_refused_with_one_line_and_nothing_written(tmp_pa
         assert proc.returncode == 2, (name, proc.stderr)
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], (name, proc.stderr)
-        if name not in ("missing.csv", "empty.csv"):
+        if name not in ("missing.csv", "empty.csv", "header.csv"):
             assert "line 11" in lines[0], lines[0]
     assert out.read_text() == "kept = 1\n"
     assert sorted(q.name for q in tmp_path.iterdir() if not q.name.endswith(".csv")) == ["vehicle.toml"]
@@ -241,3 +254,97 @@ def test_campaign_rows_from_the_fmu_are_what_the_example_says(unpacked) -> None:
     clean = synthetic.fmu_wrench(unpacked, with_overrides(None, {**given, **true}), camp.conditions)
     noise = (camp.wrench - clean) / np.array([SIGMA_F] * 3 + [SIGMA_M] * 3)
     assert np.all(np.abs(noise.std(axis=0) - 1.0) < 0.15) and np.max(np.abs(noise)) < 5.0
+
+
+def _edited(tmp_path: Path, column: str, value: str, line: int) -> Path:
+    """The example campaign with ``column`` = ``value`` on the file's ``line``."""
+    lines = (EXAMPLE / "windtunnel_campaign.csv").read_text().splitlines()
+    header = next(l for l in lines if not l.startswith("#")).split(",")
+    fields = lines[line - 1].split(",")
+    fields[header.index(column)] = value
+    lines[line - 1] = ",".join(fields)
+    path = tmp_path / "edited.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _cli_error(argv: list[str]) -> tuple[int, str]:
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main(argv)
+    return rc, err.getvalue()
+
+
+@pytest.mark.parametrize("column, value, shown, unit", [
+    ("F_x", "1e200", "1e+200", "N"), ("M_z", "1e300", "1e+300", "N.m"), ("F_y", "-2e6", "-2e+06", "N"),
+    ("omega1", "1e12", "1e+12", "rad/s"), ("omega2", "-20000", "-20000", "rad/s"), ("delta2", "4", "4", "rad"),
+    ("alpha_deg", "1e5", "100000", "deg"), ("beta_deg", "-400", "-400", "deg"),
+])
+def test_a_value_beyond_physical_reason_is_refused_naming_line_column_and_value(tmp_path, column, value, shown,
+                                                                                unit) -> None:
+    """One absurd value (QA: F_x = 1e200 gave exit 0, overflow warnings and Cla 6.03 instead of 5.20;
+    M_z = 1e300 and omega1 = 1e12 a misleading "no sample excites them") is refused before the fit:
+    exit 2, one line naming the file, line, column, value and bound, nothing written."""
+    path = _edited(tmp_path, column, value, 30)
+    out = tmp_path / "vehicle.toml"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no RuntimeWarning on the way
+        rc, err = _cli_error(["identify", "windtunnel", str(path), "--params", str(EXAMPLE / "vehicle_given.toml"),
+                              "--out", str(out)])
+    assert rc == 2, err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert f"{path}: line 30: {column} = {shown} {unit} is beyond physical reason: |{column}| must be at most" in err, \
+        err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["edited.csv"]
+    with pytest.raises(IdentificationError, match=f"line 30: {column} = "):     # the Python API alike
+        campaign.read(path)
+
+
+def test_the_bounds_accept_real_campaigns(measured) -> None:
+    """The shipped campaign and the standard design (airspeed to 12 m/s, alpha to 90 deg, propellers to
+    600 rad/s, elevons +-0.3 rad) are read, far inside the bounds: but for the flow angles, a tenth of
+    them at most."""
+    from tailsitter_fmu.identify import bounds
+
+    cond, wrench, _ = measured
+    for camp in (campaign.read(EXAMPLE / "windtunnel_campaign.csv"), campaign.from_arrays(cond, wrench)):
+        values = np.hstack([camp.conditions, camp.wrench])
+        for j, c in enumerate(campaign.COLUMNS):
+            if c in bounds.CAMPAIGN:
+                share = 1.0 if bounds.CAMPAIGN[c] is bounds.ANGLE else 0.1
+                assert np.max(np.abs(values[:, j])) < share * bounds.CAMPAIGN[c].limit, c
+
+
+def test_a_parameter_held_on_its_bound_is_reported_held(tmp_path) -> None:
+    """Data whose drag coefficient would be negative: the fit holds Cd0 on its constraint Cd0 > 0 (Phi's
+    first pivot) at the margin, where its variance along the active constraint is 0 (before: "Cd0 1e-4
+    +- 0", an exact estimate claimed). Constrained and reported (issue 20): Cd0 at the margin, "held"
+    with no standard error, the constraint and the unconstrained value named; a positive drag from the
+    same design is estimated."""
+    cond = synthetic.standard_conditions()
+    given = with_overrides(None, {})
+    for cd0, refused in ((-0.02, True), (0.02, False)):
+        data = synthetic.noisy(_model_wrench(cond, with_overrides(None, dict(Cd0=cd0))), SIGMA_F, SIGMA_M, 1)
+        path = tmp_path / f"cd0_{cd0:g}.csv"
+        path.write_text(campaign.write_csv(cond, data))
+        if not refused:
+            fit = windtunnel.identify(campaign.read(path), given).fit
+            assert abs(fit.value("Cd0") - cd0) < 4 * fit.se[0] and np.all(fit.se > 0.0) and not fit.violated
+            continue
+        res = windtunnel.identify(campaign.read(path), given)
+        fit = res.fit
+        k = fit.names.index("Cd0")
+        assert fit.held == ("Cd0",) and "Cd0 > 0" in fit.active and math.isnan(fit.se[k])
+        assert fit.value("Cd0") == pytest.approx(1e-4, rel=1e-6)          # at the margin
+        assert -0.03 < fit.unconstrained[k] < -0.01                        # where the data alone put it
+        assert all(fit.se[j] > 0.0 for j in range(len(fit.names)) if j != k)
+        text = windtunnel.report(res, "the defaults")
+        assert re.search(r"Cd0 +[0-9.e-]+ +[0-9.e-]+ +held +- +at its bound: not estimated", text), text
+        assert re.search(r"Cd0 \(the data alone put it at -0\.0[12]\d*\)", text) and "--fix Cd0" in text, text
+        out = tmp_path / "v.toml"
+        rc, err = _cli_error(["identify", "windtunnel", str(path), "--out", str(out)])
+        assert rc == 0 and err == "", err
+        assert re.search(r"Cd0 = 0\.000100000\d*  # held at its bound by a constraint, not estimated", out.read_text())

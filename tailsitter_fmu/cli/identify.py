@@ -123,6 +123,9 @@ def run(args: argparse.Namespace) -> int:
         f.write(text)
     write_parameters(out, parameter_text(res.fit, res.params, extra, with_report))
     print("\n".join(text.splitlines()[:len(res.fit.names) + 8]))
+    if res.fit.held:
+        notes.append(", ".join(res.fit.held) + " held at their bounds by the constraints, not estimated (the report "
+                     "says which and where the data alone put them): add data, or --fix them")
     for n in notes:
         print(f"note: {n}")
     print(f"wrote {out}, {report_path}, {plot_path}")

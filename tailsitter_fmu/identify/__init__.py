@@ -11,8 +11,10 @@ Modules, one job each:
   constraint, standard errors and correlations;
 * ``rank``: refusing designs that cannot determine a parameter, naming it and why;
 * ``constraints``: Phi symmetric positive definite (Theorem III.1) and the other physical bounds;
+* ``bounds``: the values beyond physical reason that are refused before a fit;
 * ``campaign``: the wind-tunnel CSV; ``windtunnel``: its fit;
-* ``flight_data``: flight columns to aligned, filtered samples; ``flight``: its fit;
+* ``result_csv``: a flight's CSV; ``flight_data``: flight columns to aligned, filtered samples;
+  ``flight``: its fit;
 * ``synthetic``: wrenches measured through the FMU itself (test campaigns, the example file);
 * ``report``, ``plots``, ``output``: the text report, the PNG, the parameter file.
 """

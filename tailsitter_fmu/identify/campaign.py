@@ -18,13 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import bounds
 from .catalog import IdentificationError
 from .regressors import Flow
 
 CONDITIONS: tuple[str, ...] = ("airspeed", "alpha_deg", "beta_deg", "omega1", "omega2", "delta1", "delta2")
 WRENCH: tuple[str, ...] = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 COLUMNS: tuple[str, ...] = CONDITIONS + WRENCH
-MAX_AIRSPEED = 1000.0   # m/s: the FMU's wind limit; far beyond it the incompressible model means nothing
+MAX_AIRSPEED = bounds.SPEED.limit   # m/s: the FMU's wind limit; far beyond it the incompressible model means nothing
 
 
 @dataclass(frozen=True)
@@ -74,10 +75,19 @@ def from_arrays(conditions: np.ndarray, wrench: np.ndarray, source: str = "<arra
 def _check(camp: Campaign) -> None:
     if camp.n == 0:
         raise IdentificationError(f"{camp.source}: no measurement rows")
+    values = np.hstack([camp.conditions, camp.wrench])
+    for k, j in np.argwhere(~np.isfinite(values))[:1]:
+        raise IdentificationError(f"{camp.source}: line {camp.lines[k]}: {COLUMNS[j]} = {values[k, j]!r} is not finite")
     V = camp.column("airspeed")
     for k in np.nonzero(~(V >= 0.0) | (V > MAX_AIRSPEED))[0][:1]:
         raise IdentificationError(f"{camp.source}: line {camp.lines[k]}: airspeed = {V[k]:g} m/s must be in "
                                   f"[0, {MAX_AIRSPEED:g}]")
+    out = np.stack([bounds.beyond(values[:, j], bounds.CAMPAIGN[c]) if c in bounds.CAMPAIGN
+                    else np.zeros(camp.n, dtype=bool) for j, c in enumerate(COLUMNS)], axis=1)
+    for k, j in np.argwhere(out)[:1]:       # the first row beyond a bound, its first such column
+        c = COLUMNS[j]
+        raise IdentificationError(f"{camp.source}: line {camp.lines[k]}: "
+                                  f"{bounds.describe(c, float(values[k, j]), bounds.CAMPAIGN[c])}")
 
 
 def write_csv(camp_conditions: np.ndarray, wrench: np.ndarray, header: str = "") -> str:
@@ -91,6 +101,11 @@ def write_csv(camp_conditions: np.ndarray, wrench: np.ndarray, header: str = "")
     return buf.getvalue()
 
 
+def _fields(line: str) -> list[str]:
+    """The fields of one line (a quoted field does not run on into the next line: line numbers stay true)."""
+    return next(csv.reader([line]), [])
+
+
 def read(path: str | Path) -> Campaign:
     """Read and check a campaign CSV; IdentificationError names the file, line and column of a problem."""
     p = Path(path)
@@ -98,15 +113,15 @@ def read(path: str | Path) -> Campaign:
         text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise IdentificationError(f"cannot read {str(p)!r}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise IdentificationError(f"{str(p)!r} is not a text (UTF-8) CSV file") from None
+    except UnicodeDecodeError as e:
+        raise IdentificationError(f"{str(p)!r} is not a text (UTF-8) CSV file: byte {e.start} is "
+                                  f"0x{e.object[e.start]:02x}") from None
     src = str(p)
     numbered = [(i + 1, line) for i, line in enumerate(text.splitlines())
                 if line.strip() and not line.lstrip().startswith("#")]
     if not numbered:
-        raise IdentificationError(f"{src}: empty: no header and no rows")
-    reader = csv.reader([line for _, line in numbered])
-    header = [h.strip() for h in next(reader)]
+        raise IdentificationError(f"{src}: the file is empty: no header and no rows")
+    header = [h.strip() for h in _fields(numbered[0][1])]
     missing = [c for c in COLUMNS if c not in header]
     if missing:
         raise IdentificationError(f"{src}: line {numbered[0][0]}: missing column(s) {', '.join(missing)} (a campaign "
@@ -114,24 +129,26 @@ def read(path: str | Path) -> Campaign:
     dup = sorted({h for h in header if header.count(h) > 1 and h in COLUMNS})
     if dup:
         raise IdentificationError(f"{src}: line {numbered[0][0]}: column(s) {', '.join(dup)} appear more than once")
+    if len(numbered) == 1:
+        raise IdentificationError(f"{src}: the file has a header but no measurement rows")
     idx = [header.index(c) for c in COLUMNS]
     rows, lines = [], []
-    for (lineno, _), rec in zip(numbered[1:], reader):
+    for lineno, line in numbered[1:]:
+        rec = _fields(line)
         if len(rec) != len(header):
-            raise IdentificationError(f"{src}: line {lineno}: {len(rec)} fields, the header has {len(header)}")
+            raise IdentificationError(f"{src}: line {lineno} has {len(rec)} fields, the header has {len(header)}")
         vals = []
         for c, k in zip(COLUMNS, idx):
             try:
                 x = float(rec[k])
             except ValueError:
-                raise IdentificationError(f"{src}: line {lineno}: {c} = {rec[k].strip()!r} is not a number") from None
+                raise IdentificationError(f"{src}: line {lineno}, column {c!r}: {rec[k].strip()[:40]!r} is not a "
+                                          "number") from None
             if not math.isfinite(x):
-                raise IdentificationError(f"{src}: line {lineno}: {c} = {x!r} is not finite")
+                raise IdentificationError(f"{src}: line {lineno}, column {c!r}: {x!r} is not finite")
             vals.append(x)
         rows.append(vals)
         lines.append(lineno)
-    if not rows:
-        raise IdentificationError(f"{src}: no measurement rows after the header")
     a = np.array(rows)
     camp = Campaign(src, a[:, :len(CONDITIONS)], a[:, len(CONDITIONS):], np.array(lines))
     _check(camp)

@@ -141,7 +141,11 @@ class _Segment:
         Jm = _inertia(p)
         jv = np.array([p[n] for n in J_ENTRIES])
         torque = _dot(M, beta) + M0 - _dot(self.gyro.transpose(0, 2, 1), jv)
-        return np.hstack([_dot(F, beta) + F0, torque @ np.linalg.inv(Jm).T])
+        try:
+            Jinv = np.linalg.inv(Jm)
+        except np.linalg.LinAlgError:       # a trial step onto a singular J: no fitted values (a trial refused)
+            Jinv = np.full((3, 3), np.nan)
+        return np.hstack([_dot(F, beta) + F0, torque @ Jinv.T])
 
 
 def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray], params: Mapping[str, float],

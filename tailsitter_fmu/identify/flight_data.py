@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import log_model
+from . import bounds, log_model
 from .catalog import IdentificationError
 from .regressors import Flow
 from .resample import FlightColumns, evenly_spaced, lowpass_delay, resample
@@ -196,6 +196,7 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
         if bad.size:
             raise IdentificationError(f"{source}: column {name} is not finite at t = {t[bad[0]]:g} s "
                                       f"({bad.size} samples)")
+    bounds.check_flight(cols, t, source)
     dt = np.diff(t)
     h = float(np.median(dt))
     if not h > 0.0 or np.any(dt <= 0.0):
@@ -280,6 +281,32 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
                          not all(c in cols for c in ("accel_x", "accel_y", "accel_z")))
 
 
+def _log_mixer(log: Path, mixer: object) -> object:
+    """The mixer of a log, loaded here (a file: the SITL bridge's mixer for a .bin, the PX4 actuator map
+    for a .ulg, told by the log's first bytes, else its suffix) so that a bad mixer file is reported as
+    the mixer's, not the log's."""
+    if mixer is None or not isinstance(mixer, (str, Path)):
+        return mixer
+    from ..logs import log_kind
+
+    try:
+        with log.open("rb") as f:
+            kind = log_kind(f.read(8)) or log.suffix.lower().lstrip(".")
+    except OSError:
+        kind = log.suffix.lower().lstrip(".")
+    try:
+        if kind == "ulg":
+            from ..logs.px4_mixer import load_actuator_map
+
+            return load_actuator_map(mixer)
+        from ..sitl.mixer import load_mixer
+
+        return load_mixer(mixer)
+    except (ValueError, OSError) as e:
+        text = str(e)
+        raise IdentificationError(text if str(mixer) in text else f"--mixer {str(mixer)!r}: {text}") from None
+
+
 SLOW_ACTUATOR_LOG_HZ = 50.0   # a log with its actuator outputs slower than this gets a note in the report
 
 
@@ -295,26 +322,21 @@ def read_flight(path: str | Path, mixer: object = None, rate: float | None = Non
     if not p.is_file():
         raise IdentificationError(f"flight log {str(p)!r} does not exist")
     if suffix == ".csv":
-        from ..simulation import read_result
+        from .result_csv import read_columns
 
         if mixer is not None:
             raise IdentificationError(f"{str(p)!r}: a mixer turns a log's servo outputs into the FMU's inputs; a "
                                       "CSV has the inputs as columns already (the mixer is for .bin and .ulg logs)")
-        try:
-            r = read_result(p)
-        except (ValueError, OSError, IndexError) as e:
-            raise IdentificationError(f"cannot read the CSV {str(p)!r}: {e}") from None
-        if r.dtype.names is None or r.ndim != 1:
-            raise IdentificationError(f"{str(p)!r} is not a CSV with a header row and columns")
-        cols = {n: np.asarray(r[n], dtype=float) for n in r.dtype.names}
+        cols = read_columns(p)
         if "time" in cols and (rate is not None or not evenly_spaced(cols["time"])):
             return resample(cols, rate, source=str(p))
         return FlightColumns(cols)
     if suffix in (".bin", ".ulg"):
         from ..logs import read_log_info
 
+        mapping = _log_mixer(p, mixer)
         try:
-            cols, info = read_log_info(p, mixer=mixer)
+            cols, info = read_log_info(p, mixer=mapping)
         except (ValueError, OSError) as e:
             raise IdentificationError(f"cannot read the log {str(p)!r}: {e}") from None
         delays = {c: lowpass_delay(hz) for c, hz in info.lowpass_hz.items()}

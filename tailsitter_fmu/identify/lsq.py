@@ -28,11 +28,14 @@ import numpy as np
 from .catalog import IdentificationError, scale_of
 from .constraints import Constraint
 from .rank import check as rank_check
+from .rank import needs as rank_needs
 
 Model = Callable[[Mapping[str, complex]], np.ndarray]
 CS_STEP = 1e-20      # complex step, relative to each parameter's scale
 SIGMA_FLOOR = 1e-13  # a component's residual rms is floored at this fraction of its measurements' rms
 CONFIDENCE = 0.95
+FAR = 1e6            # an estimate this many times its given scale away: diverged, not estimated
+HELD = 1e-12         # a variance below this fraction of its unconstrained value: held by a constraint, not estimated
 
 
 @dataclass
@@ -76,10 +79,11 @@ class Fit:
     active: list[str]                   # constraints active at the estimate
     passes: int
     params: dict[str, float]            # every parameter, estimated ones replaced
+    held: tuple[str, ...] = ()          # held at a bound by an active constraint: not estimated (se NaN)
 
     @property
     def corr(self) -> np.ndarray:
-        d = np.sqrt(np.diag(self.cov))
+        d = np.sqrt(np.clip(np.diag(self.cov), 0.0, None))   # a held parameter's variance is 0 (or round-off)
         with np.errstate(invalid="ignore", divide="ignore"):
             c = self.cov / np.outer(d, d)
         return np.where(np.isfinite(c), c, 0.0)
@@ -95,7 +99,7 @@ def _full(pr: Problem, theta: np.ndarray) -> dict[str, complex]:
 
 
 def _eval(pr: Problem, theta: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore"):      # a trial step beyond phi > 0 gives NaN, which is refused
+    with np.errstate(all="ignore"):      # a trial step beyond phi > 0 or J > 0 gives NaN or inf, which is refused
         g = np.asarray(pr.model(_full(pr, theta)))
     return g.real if np.iscomplexobj(g) else g
 
@@ -119,8 +123,11 @@ def _lstsq(A: np.ndarray, b: np.ndarray, lam: float = 0.0) -> np.ndarray:
     d = np.where(d > 0.0, d, 1.0)
     U = A / d
     N = U.T @ U + lam * np.eye(A.shape[1])
-    x = np.linalg.solve(N, U.T @ b)
-    x += np.linalg.solve(N, U.T @ (b - U @ x) - lam * x)
+    try:
+        x = np.linalg.solve(N, U.T @ b)
+        x += np.linalg.solve(N, U.T @ (b - U @ x) - lam * x)
+    except np.linalg.LinAlgError:       # singular undamped: no step, which makes the caller damp it
+        return np.full(A.shape[1], np.nan)
     return x / d
 
 
@@ -167,26 +174,39 @@ def _eq_gn(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, ac
     constraint holds the estimate back)."""
     p, m = len(theta), len(active)
     mu = np.zeros(m)
-    for _ in range(maxit):
-        r = ((pr.y - _eval(pr, theta)) * w).ravel()
-        J = (jacobian(pr, theta, scales) * w[None, :, None] * scales).reshape(-1, p)
-        A = np.array([_cgrad(pr, c, theta, scales) * scales for c in active]).reshape(m, p)
-        h = np.array([float(np.real(c.fun(_full(pr, theta)))) - c.margin for c in active])
-        d = np.sqrt(np.einsum("ij,ij->j", J, J))
-        d = np.where(d > 0.0, d, 1.0)
-        K = np.block([[(J / d).T @ (J / d), (A / d).T], [A / d, np.zeros((m, m))]])
-        try:
-            sol = np.linalg.solve(K, np.concatenate([(J / d).T @ r, -h]))
-        except np.linalg.LinAlgError:
-            raise IdentificationError(
-                "the fit under the positive-definiteness and bound constraints is degenerate (the active "
-                f"constraints {', '.join(c.name for c in active)} leave no step); the data do not fit the model "
-                "near the given values: check them and the log (its actuators, the time range)") from None
-        step, mu = sol[:p] / d, sol[p:]
-        theta = theta + step * scales
-        if np.max(np.abs(step)) < 1e-12:
-            break
+    with np.errstate(all="ignore"):          # a diverging step is refused below, by name
+        for _ in range(maxit):
+            theta, mu, done = _eq_gn_step(pr, theta, w, scales, active)
+            if done:
+                break
     return theta, mu
+
+
+def _eq_gn_step(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray,
+                active: list[Constraint]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """One step of ``_eq_gn``: (theta, mu, converged)."""
+    p, m = len(theta), len(active)
+    r = ((pr.y - _eval(pr, theta)) * w).ravel()
+    J = (jacobian(pr, theta, scales) * w[None, :, None] * scales).reshape(-1, p)
+    A = np.array([_cgrad(pr, c, theta, scales) * scales for c in active]).reshape(m, p)
+    h = np.array([float(np.real(c.fun(_full(pr, theta)))) - c.margin for c in active])
+    d = np.sqrt(np.einsum("ij,ij->j", J, J))
+    d = np.where(d > 0.0, d, 1.0)
+    K = np.block([[(J / d).T @ (J / d), (A / d).T], [A / d, np.zeros((m, m))]])
+    try:
+        sol = np.linalg.solve(K, np.concatenate([(J / d).T @ r, -h]))
+    except np.linalg.LinAlgError:
+        sol = np.full(p + m, np.nan)
+    step, mu = sol[:p] / d, sol[p:]
+    theta = theta + step * scales
+    if not np.all(np.isfinite(theta)):
+        raise IdentificationError(
+            "the fit under the positive-definiteness and bound constraints is degenerate (the active "
+            f"constraints {', '.join(c.name for c in active)} leave no step, or its steps diverge); the data do "
+            "not fit the model near the given values, or are too few or too noisy to determine every parameter: "
+            "check them (a log: its actuators, the time range), fit more of them (a longer flight), or keep some "
+            "parameters at their given values with --fix NAME")
+    return theta, mu, bool(np.max(np.abs(step)) < 1e-12)
 
 
 def _constrained(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray) -> np.ndarray:
@@ -195,6 +215,12 @@ def _constrained(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarr
     def value(c: Constraint, th: np.ndarray) -> float:
         return float(np.real(c.fun(_full(pr, th)))) - c.margin
 
+    with np.errstate(all="ignore"):         # far from the given values: refused by _eq_gn_step, by name
+        return _active_set(pr, theta, w, scales, value)
+
+
+def _active_set(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray,
+                value: Callable[[Constraint, np.ndarray], float]) -> np.ndarray:
     start = theta.copy()
     active = [c for c in pr.constraints if value(c, theta) < 0.0]
     for _ in range(4 * len(pr.constraints) + 4):
@@ -228,7 +254,10 @@ def _covariance(pr: Problem, J: np.ndarray, res_w: np.ndarray) -> np.ndarray:
     d = np.sqrt(np.einsum("ij,ij->j", A, A))
     d = np.where(d > 0.0, d, 1.0)
     An = A / d
-    Hi = np.linalg.inv(An.T @ An)
+    try:
+        Hi = np.linalg.inv(An.T @ An)
+    except np.linalg.LinAlgError:       # singular: no variance (refused by _check_singular, naming them)
+        return np.full((A.shape[1], A.shape[1]), np.nan)
     if pr.hac_lag > 0:
         g = np.einsum("ncp,nc->np", J / d, res_w)       # score per sample
         S = g.T @ g
@@ -238,6 +267,44 @@ def _covariance(pr: Problem, J: np.ndarray, res_w: np.ndarray) -> np.ndarray:
             S += wl * (G + G.T)
         Hi = Hi @ S @ Hi
     return Hi / np.outer(d, d)
+
+
+def _names(names: list[str]) -> tuple[str, str, str]:
+    """(the names, "it"/"them", "--fix A --fix B")"""
+    return ", ".join(names), "it" if len(names) == 1 else "them", " ".join(f"--fix {n}" for n in names)
+
+
+def _check_far(pr: Problem, theta: np.ndarray, scales: np.ndarray, what: str) -> None:
+    """Refuse an estimate that went FAR times its given scale away: the fit diverged (data that cannot
+    determine the parameters, though the rank check at the given values passed: too few, too noisy)."""
+    far = [k for k in range(len(theta)) if not abs(theta[k]) <= FAR * scales[k]]
+    if far:
+        names, it, fix = _names([pr.names[k] for k in far])
+        values = ", ".join(f"{pr.names[k]} = {theta[k]:.3g}" for k in far)
+        raise IdentificationError(
+            f"{pr.what} cannot determine {names}: the {what} fit went to {values}, more than {FAR:g} times "
+            f"{'its' if len(far) == 1 else 'their'} given size: the data are too few or too noisy for "
+            f"{it}, or do not fit the model. Check the data, add more, or keep the given "
+            f"value{'s' if len(far) > 1 else ''} with {fix}")
+
+
+def _check_singular(pr: Problem, var: np.ndarray) -> None:
+    """Refuse, naming them, the parameters whose variance (unconstrained) is not a positive number: the
+    data do not determine them (a singular covariance at the estimate)."""
+    singular = [n for n, v in zip(pr.names, var) if not (np.isfinite(v) and v > 0.0)]
+    if singular:
+        names, it, fix = _names(singular)
+        raise IdentificationError(
+            f"{pr.what} cannot determine {names}: the fit's covariance gives {it} no positive variance (the design "
+            f"is singular at the estimate); {rank_needs(singular)}. Add data that determine {it}, or keep the given "
+            f"value{'s' if len(singular) > 1 else ''} with {fix}")
+
+
+def _held(pr: Problem, var: np.ndarray, free_var: np.ndarray) -> list[str]:
+    """The parameters held by the active constraints: a variance below HELD of the unconstrained one (a
+    parameter on a bound of its own has none). They are not estimated: their standard errors are NaN,
+    not a 0 that would claim an exact estimate, and the report says which constraint holds them."""
+    return [n for n, v, f in zip(pr.names, var, free_var) if not v > HELD * f]
 
 
 def fit(pr: Problem, max_passes: int = 12) -> Fit:
@@ -265,10 +332,12 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
         w = w_new
         if done:
             break
+    _check_far(pr, theta, scales, "least-squares")
     unconstrained = theta.copy()
     violated = [k.name for k in pr.constraints if float(np.real(k.fun(_full(pr, theta)))) < k.margin]
     if violated:
         theta = _constrained(pr, theta, w, scales)
+        _check_far(pr, theta, scales, "constrained least-squares")
         w = 1.0 / _sigma(pr, pr.y - _eval(pr, theta), dof)
     fitted = _eval(pr, theta)
     res = pr.y - fitted
@@ -277,6 +346,8 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     cond = rank_check(J0 * w0[None, :, None] * scales, names, pr.what)
     J = J0 * w[None, :, None]
     cov = _covariance(pr, J, res * w)
+    free_var = np.diag(cov).copy()
+    _check_singular(pr, free_var)
     active = [k for k in pr.constraints if float(np.real(k.fun(_full(pr, theta)))) - k.margin
               <= 1e-7 * max(abs(k.margin), 1e-12)] if violated else []
     if active:
@@ -284,7 +355,8 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
         M = A @ cov @ A.T
         cov = cov - cov @ A.T @ np.linalg.pinv(M) @ A @ cov
     cov = 0.5 * (cov + cov.T)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    held = _held(pr, np.diag(cov), free_var)
+    se = np.sqrt(np.where([n in held for n in names], np.nan, np.diag(cov)))
     from scipy.special import stdtrit   # Student's t quantile (scipy.stats takes seconds to import)
 
     tq = float(stdtrit(dof, 0.5 + CONFIDENCE / 2.0))
@@ -292,4 +364,4 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     full = {k: float(v) for k, v in pr.params.items()}
     full.update({k: float(v) for k, v in zip(names, theta)})
     return Fit(names, theta0, theta, se, cov, ci, pr.components, fitted, res, sigma, dof, cond, tq, unconstrained,
-               violated, [k.name for k in active], passes, full)
+               violated, [k.name for k in active], passes, full, tuple(held))

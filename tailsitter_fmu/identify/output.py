@@ -30,7 +30,8 @@ def parameter_text(fit: Fit, params: Mapping[str, float], extra: Mapping[str, fl
         line = f"{name} = {_value(params[name], name)}"
         if name in est:
             k = est[name]
-            line += f"  # estimated: standard error {fit.se[k]:.3g}, given {fit.given[k]:.6g}"
+            line += (f"  # held at its bound by a constraint, not estimated; given {fit.given[k]:.6g}" if name in fit.held
+                     else f"  # estimated: standard error {fit.se[k]:.3g}, given {fit.given[k]:.6g}")
         lines.append(line)
     others = [n for n in extra if n not in VEHICLE_PARAMETERS]
     if others:

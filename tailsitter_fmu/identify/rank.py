@@ -21,7 +21,7 @@ RCOND = 1e-8     # smallest singular value / largest of the unit-column Jacobian
 ZERO = 1e-12     # a column this small (relative to the largest) is "not excited"
 
 
-def _needs(names: list[str]) -> str:
+def needs(names: list[str]) -> str:
     return "; ".join(f"{n} needs {NEEDS[n]}" for n in names if n in NEEDS)
 
 
@@ -30,12 +30,17 @@ def check(J: np.ndarray, names: tuple[str, ...], what: str = "the data") -> floa
     Jacobian of the fitted values, weighted as the module doc says) cannot determine every parameter;
     return the condition number of the unit-column Jacobian."""
     J = np.asarray(J, dtype=float).reshape(-1, len(names))
+    overflow = [n for n, ok in zip(names, np.all(np.isfinite(J), axis=0)) if not ok]
+    if overflow:
+        raise IdentificationError(
+            f"{what}: the fitted values' derivatives with respect to {', '.join(overflow)} are not finite (the model "
+            "overflows at these parameter values): check the data and the given values")
     norms = np.sqrt(np.einsum("ij,ij->j", J, J))
     zero = [n for n, v in zip(names, norms) if not v > ZERO * norms.max()]
     if zero:
         raise IdentificationError(
             f"{what} cannot determine {', '.join(zero)}: no sample excites {'it' if len(zero) == 1 else 'them'} "
-            f"(the fitted values do not depend on {'it' if len(zero) == 1 else 'them'}); {_needs(zero)}. "
+            f"(the fitted values do not depend on {'it' if len(zero) == 1 else 'them'}); {needs(zero)}. "
             f"Add such measurements, or keep the given value{'s' if len(zero) > 1 else ''} with "
             + " ".join(f"--fix {n}" for n in zero))
     U = J / norms
@@ -57,6 +62,6 @@ def check(J: np.ndarray, names: tuple[str, ...], what: str = "the data") -> floa
         raise IdentificationError(
             f"{what} cannot tell {', '.join(carry)} apart: the relative changes {combo} together (or any multiple "
             f"of them) leave every fitted value unchanged (relative singular value {rel[bad[-1]]:.2g} < {RCOND:g}"
-            f"{f'; {bad.size} such combinations' if bad.size > 1 else ''}); {_needs(carry)}. "
+            f"{f'; {bad.size} such combinations' if bad.size > 1 else ''}); {needs(carry)}. "
             "Add measurements that separate them, or keep one at its given value with --fix NAME")
     return float(s[0] / s[-1])

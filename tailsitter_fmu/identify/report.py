@@ -25,6 +25,10 @@ def estimates(fit: Fit) -> list[str]:
            f"{f'{pct} % interval':<40} unit"]
     for k, n in enumerate(fit.names):
         e, s = fit.estimate[k], fit.se[k]
+        if n in fit.held:
+            out.append(f"  {n:<10} {fit.given[k]:13.6g} {e:13.7g} {'held':>11} {'-':>8}  "
+                       f"{'at its bound: not estimated (below)':<40} {catalog.unit(n)}")
+            continue
         rel = f"{s / abs(e):8.1e}" if e != 0.0 else f"{'-':>8}"
         # enough digits that the interval's ends differ (two beyond the standard error's)
         digits = min(12, max(4, int(math.ceil(math.log10(max(abs(e), 1e-300) / s))) + 2)) if s > 0.0 else 12
@@ -84,6 +88,12 @@ def phi_definiteness(fit: Fit, params: Mapping[str, float], margin: float) -> li
                    "flight).")
     if "phi_mw_r" not in fit.names and need_r >= params["phi_mw_r"]:
         out.append(f"  With that estimate Phi needs phi_mw_r > {need_r:.4g} (given {params['phi_mw_r']:g}).")
+    if fit.held:
+        out.append("  Held at the margin, not estimated: " + ", ".join(
+            f"{n} (the data alone put it at {u:.4g})" for n, u in zip(fit.names, fit.unconstrained) if n in fit.held)
+                   + ". The data do not determine them within their bounds (too few or too noisy, or a model that "
+                   "does not fit them): add data, or keep given values with " + " ".join(f"--fix {n}" for n in fit.held)
+                   + ".")
     out.append("  The standard errors are those of the estimate restricted to the active constraints (a boundary "
                "estimate: its interval is not a normal-theory interval).")
     return out

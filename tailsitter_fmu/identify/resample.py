@@ -29,6 +29,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from ..logs.common import interp_quaternions, quat_to_euler
+from . import bounds
 from .catalog import IdentificationError
 
 QUATERNION = ("quat_w", "quat_x", "quat_y", "quat_z")
@@ -73,6 +74,7 @@ def resample(cols: Mapping[str, np.ndarray], rate: float | None = None, delays: 
         k = 1 + int(np.argmin(np.diff(t))) if t.size >= 2 else 0
         raise IdentificationError(f"{source}: time must be finite and increase strictly to be resampled "
                                   f"(it does not at sample {k})")
+    bounds.check_flight(cols, t, source)      # before a corrupt sample is spread over its neighbours
     if rate is None:
         rate = median_rate(t)
     if not (math.isfinite(rate) and rate > 0.0):
