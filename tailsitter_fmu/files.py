@@ -1,4 +1,5 @@
-"""Writing result files without ever leaving a half-written one behind."""
+"""Reading input files with a message that names them; writing result files without ever leaving a
+half-written one behind."""
 
 from __future__ import annotations
 
@@ -14,6 +15,19 @@ from typing import IO, Iterator
 
 class OutputPathError(OSError):
     """The output path cannot be written; the message names it."""
+
+
+def read_text(path: str | Path, what: str, error: Callable[[str], Exception]) -> str:
+    """The UTF-8 text of the input file ``path`` (``what``: "mixer file", ...); ``error(message)`` raised
+    naming it and why when it cannot be read or is not UTF-8 text (the byte that is not)."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise error(f"cannot read {what} {str(p)!r}: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise error(f"{what} {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
+                    f"0x{e.object[e.start]:02x}") from None
 
 
 def check_writable(path: str | Path) -> Path:

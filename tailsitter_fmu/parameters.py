@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import read_text
 from .variables import BY_NAME, PARAMETERS, VEHICLE_PARAMETERS, defaults
 
 Params = dict[str, float]
@@ -79,13 +80,7 @@ def parse_assignments(items: Iterable[str]) -> dict[str, float]:
 def load_parameter_file(path: str | Path) -> dict[str, float]:
     """Read a flat parameter file: TOML (``mass = 0.5``) or JSON (``{"mass": 0.5}``)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ParameterError(f"cannot read parameter file {str(p)!r}: {e.strerror}") from None
-    except UnicodeDecodeError as e:
-        raise ParameterError(f"parameter file {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
-                             f"0x{e.object[e.start]:02x}") from None
+    text = read_text(p, "parameter file", ParameterError)
     try:
         data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
     except (ValueError, tomllib.TOMLDecodeError) as e:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import read_text
 from .common import LogError
 
 MOTORS = 12   # actuator_motors.control
@@ -127,13 +128,7 @@ def load_actuator_map(path: str | Path | None = None) -> ActuatorMap:
     if path is None:
         return parse_actuator_map(tomllib.loads(default_map_text()))
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise LogError(f"cannot read actuator map {str(p)!r}: {e.strerror}") from None
-    except UnicodeDecodeError as e:
-        raise LogError(f"actuator map {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
-                       f"0x{e.object[e.start]:02x}") from None
+    text = read_text(p, "actuator map", LogError)
     try:
         return parse_actuator_map(tomllib.loads(text), str(p))
     except tomllib.TOMLDecodeError as e:

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import read_text
 from ..flight.plan import wind_profile
 from ..flight.scenario_file import environment_from_dict
 from ..flight.settings import ScenarioError, Turbulence, Wind
@@ -76,11 +77,10 @@ def load_environment(path: str | Path | None) -> Environment:
     if path is None:
         return Environment()
     p = Path(path)
+    text = read_text(p, "settings file", ScenarioError)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise ScenarioError(f"cannot read settings file {str(p)!r}: {e.strerror}") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"settings file {str(p)!r} is not valid TOML: {e}") from None
     return parse_environment(data, str(p))
 

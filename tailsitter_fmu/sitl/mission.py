@@ -15,6 +15,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from ..files import read_text
+
 mavlink = mavutil.mavlink
 HEADER = "QGC WPL 110"
 GLOBAL_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_INT,
@@ -111,8 +113,4 @@ def load(path: str | Path | None = None) -> list[Item]:
         text = resources.files(__package__).joinpath("data", "circuit.waypoints").read_text(encoding="utf-8")
         return parse(text, "<built-in circuit>")
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise MissionError(f"cannot read mission file {str(p)!r}: {getattr(e, 'strerror', None) or e}") from None
-    return parse(text, str(p))
+    return parse(read_text(p, "mission file", MissionError), str(p))

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import read_text
+
 INPUTS = ("omega1", "omega2", "delta1", "delta2")
 MAX_SERVO = 32
 DEFAULT_ACCEPT = (800.0, 2200.0)
@@ -178,13 +180,7 @@ def load_mixer(path: str | Path | None = None) -> Mixer:
     if path is None:
         return parse_mixer(tomllib.loads(default_mixer_text()), "<built-in MAVion mixer>")
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise MixerError(f"cannot read mixer file {str(p)!r}: {e.strerror}") from None
-    except UnicodeDecodeError as e:
-        raise MixerError(f"mixer file {str(p)!r} is not a text (UTF-8) file: byte {e.start} is "
-                         f"0x{e.object[e.start]:02x}") from None
+    text = read_text(p, "mixer file", MixerError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
