@@ -8,7 +8,6 @@ themselves are flown by the real ArduPlane binary (tests/test_sitl_flight.py).""
 from __future__ import annotations
 
 import math
-import os
 import re
 import socket
 import struct
@@ -22,16 +21,21 @@ ROOT = Path(__file__).resolve().parent.parent
 MAGIC16, MAGIC32 = 18458, 29569
 
 
-def worker_index() -> int:
-    """0 for the main process, N for pytest-xdist's worker gwN."""
-    w = os.environ.get("PYTEST_XDIST_WORKER", "")
-    m = re.fullmatch(r"gw(\d+)", w)
-    return int(m.group(1)) + 1 if m else 0
+_CLAIMS: dict[int, object] = {}
 
 
 def instance(k: int = 0) -> int:
-    """A SITL instance number (ports 5760 + 10 I, 9002 + 10 I) of this worker's own: 20 per worker."""
-    return 20 * worker_index() + 1 + k
+    """This process's ArduPilot SITL instance number ``k`` (ports 5760 + 10 I, 9002 + 10 I, ...): the
+    first time, one that no other process on the machine holds and whose ports are free
+    (tailsitter_fmu.sitl.instances: a lock file per instance), held until the process ends.  So tests
+    on several pytest-xdist workers, and several checkouts' test runs, never share a port."""
+    if k not in _CLAIMS:
+        from tailsitter_fmu.sitl.ardupilot import bound_ports
+        from tailsitter_fmu.sitl.instances import claim
+
+        held = {c.number for c in _CLAIMS.values()}   # type: ignore[attr-defined]
+        _CLAIMS[k] = claim("ardupilot", bound_ports, first=1, last=100, avoid=held)
+    return _CLAIMS[k].number   # type: ignore[attr-defined]
 
 
 def build_loop(out: Path) -> Path:

@@ -82,6 +82,19 @@ def ports(instance: int) -> tuple[int, int]:
     return MAVLINK_PORT + PORTS_PER_INSTANCE * instance, JSON_PORT + PORTS_PER_INSTANCE * instance
 
 
+RC_IN_PORT = 5501   # UDP: SITL's RC input, bound at start
+
+
+def bound_ports(instance: int) -> list[tuple[int, int]]:
+    """Every port instance ``instance`` and its bridge bind: TCP 5760, 5762, 5763 (SERIAL0-2) and UDP 5501
+    (RC input), 9002 (the bridge's JSON port), each + 10 N (instances.claim checks them free)."""
+    from .instances import TCP, UDP
+
+    k = PORTS_PER_INSTANCE * instance
+    return [(MAVLINK_PORT + k, TCP), (MAVLINK_PORT + 2 + k, TCP), (MAVLINK_PORT + 3 + k, TCP), (RC_IN_PORT + k, UDP),
+            (JSON_PORT + k, UDP)]
+
+
 @dataclass
 class ArduPilot:
     """One ArduPlane SITL process (start it with :meth:`start`; always :meth:`stop` it)."""

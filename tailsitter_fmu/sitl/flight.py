@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import socket
 import tempfile
 import threading
 import time
@@ -30,6 +29,7 @@ from . import mission as missions
 from .ardupilot import ArduPilot, ArduPilotError, Home, find_binary, ports
 from .bridge import Bridge, Status
 from .environment import Environment, wind_table
+from .instances import TCP, UDP, port_free
 from .mavlink import Link, LinkError, VehicleState, mavlink
 from .mixer import Mixer, load_mixer
 from .session import RECORD_COLUMNS, Session, SessionError
@@ -80,19 +80,6 @@ class Result:
     wall: float
     error: str | None = None
     bridge: Status | None = None              # the bridge's counters at the end (packets, time per part)
-
-
-def _port_free(port: int, kind: int) -> bool:
-    """Can ``port`` be bound on 127.0.0.1 (TCP as ArduPilot binds it: SO_REUSEADDR, so that a connection of
-    the previous run in TIME_WAIT is no obstacle)?"""
-    with socket.socket(socket.AF_INET, kind) as s:
-        if kind == socket.SOCK_STREAM:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 def standing_heading(env: Environment) -> float:
@@ -152,10 +139,10 @@ def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
     if not 0 <= cfg.instance <= 100:
         raise SitlError(f"instance {cfg.instance} must be within 0 to 100 (ports 5760 + 10 N, 9002 + 10 N)")
     tcp, udp = ports(cfg.instance)
-    if not _port_free(udp, socket.SOCK_DGRAM):
+    if not port_free(udp, UDP):
         raise SitlError(f"UDP port {udp} (the JSON physics port of instance {cfg.instance}) is in use: another "
                         f"bridge or simulator runs; pick another instance (-I)")
-    if not cfg.attach and not _port_free(tcp, socket.SOCK_STREAM):
+    if not cfg.attach and not port_free(tcp, TCP):
         raise SitlError(f"TCP port {tcp} (ArduPilot's MAVLink port of instance {cfg.instance}) is in use: another "
                         f"ArduPilot runs; pick another instance (-I)")
     return binary, items, mixer, start
