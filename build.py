@@ -159,7 +159,7 @@ def build_loop(out: Path, src_dir: Path = SRC, sanitize: bool = False, verbose: 
     try:
         lib = tmp / out.name
         try:
-            compile_library(TARGETS[HOST[0]], [src_dir / "cosim_loop.c", src_dir / "sitl_bridge.c"], [src_dir], lib, "tsloop", sanitize,
+            compile_library(TARGETS[HOST[0]], [src_dir / "cosim_loop.c", src_dir / "sitl_bridge.c", src_dir / "sitl_px4.c"], [src_dir], lib, "tsloop", sanitize,
                             [fmi_headers()])
         except ToolchainError as e:
             raise BuildError(str(e)) from None

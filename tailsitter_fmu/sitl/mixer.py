@@ -170,6 +170,79 @@ def parse_mixer(data: dict, source: str = "<mixer>") -> Mixer:
     return Mixer(chans, source)  # type: ignore[arg-type]
 
 
+# --- PX4: HIL_ACTUATOR_CONTROLS' normalised outputs ------------------------------------------------------
+PX4_OUTPUTS = 16                  # HIL_ACTUATOR_CONTROLS.controls
+PX4_TOLERANCE = 1e-6              # beyond [0, 1] (motors) and [-1, 1] (servos): refused
+PX4_MOTOR_KEYS = {"output", "omega_at_max", "direction"}
+PX4_SERVO_KEYS = {"output", "deflection", "sign"}
+
+
+def _px4_channel(src: str, name: str, t: object) -> Channel:
+    if not isinstance(t, dict):
+        raise MixerError(f"{src}: [{name}] must be a table")
+    throttle = name.startswith("omega")
+    keys = PX4_MOTOR_KEYS if throttle else PX4_SERVO_KEYS
+    unknown = sorted(set(t) - keys)
+    if unknown:
+        raise MixerError(f"{src}: [{name}] has unknown key {unknown[0]!r} (known: {', '.join(sorted(keys))})")
+    missing = sorted(keys - set(t))
+    if missing:
+        raise MixerError(f"{src}: [{name}] lacks {missing[0]!r}")
+    out = t["output"]
+    if isinstance(out, bool) or not isinstance(out, int) or not 1 <= out <= PX4_OUTPUTS:
+        raise MixerError(f"{src}: [{name}] output = {out!r} must be a PX4 output 1..{PX4_OUTPUTS} (PWM_MAIN_FUNCn: "
+                         "HIL_ACTUATOR_CONTROLS controls[n - 1])")
+    if throttle:
+        w = _number(src, f"[{name}] omega_at_max", t["omega_at_max"])
+        d = _sign(src, name, "direction", t["direction"])
+        if not 0.0 < w <= OMEGA_AT_MAX_LIMIT:
+            raise MixerError(f"{src}: [{name}] omega_at_max = {w:g} rad/s must be > 0 and at most "
+                             f"{OMEGA_AT_MAX_LIMIT:g} rad/s (about 95,000 rpm)")
+        ends = sorted((0.0, d * w))
+        return Channel(name, out, 0.0, d * w, ends[0], ends[1], -PX4_TOLERANCE, 1.0 + PX4_TOLERANCE)
+    defl = _number(src, f"[{name}] deflection", t["deflection"])
+    s = _sign(src, name, "sign", t["sign"])
+    if not 0.0 < defl <= DEFLECTION_LIMIT:
+        raise MixerError(f"{src}: [{name}] deflection = {defl:g} rad must be > 0 and at most pi/2 (90 deg)")
+    return Channel(name, out, 0.0, s * defl, -defl, defl, -1.0 - PX4_TOLERANCE, 1.0 + PX4_TOLERANCE)
+
+
+def parse_px4_mixer(data: dict, source: str = "<mixer>") -> Mixer:
+    """The PX4 bridge's mixer of a parsed TOML table: each model input from one of PX4's outputs
+    (``output = n``: HIL_ACTUATOR_CONTROLS controls[n - 1], PWM_MAIN_FUNCn), a motor's 0..1 linear to
+    ``direction * omega_at_max``, a servo's -1..1 linear to ``sign * deflection`` (MixerError naming what is
+    wrong)."""
+    unknown = sorted(set(data) - set(INPUTS))
+    if unknown:
+        raise MixerError(f"{source}: unknown output {unknown[0]!r} (the model's inputs are {', '.join(INPUTS)})")
+    missing = [n for n in INPUTS if n not in data]
+    if missing:
+        raise MixerError(f"{source}: no [{missing[0]}] table (the mixer needs {', '.join(INPUTS)})")
+    chans = tuple(_px4_channel(source, n, data[n]) for n in INPUTS)
+    outs = [c.servo for c in chans]
+    for i, o in enumerate(outs):
+        if outs.index(o) != i:
+            raise MixerError(f"{source}: {INPUTS[outs.index(o)]} and {INPUTS[i]} both read output {o}")
+    return Mixer(chans, source)  # type: ignore[arg-type]
+
+
+PX4_DEFAULT = "mavion-px4-mixer.toml"
+
+
+def load_px4_mixer(path: str | Path | None = None) -> Mixer:
+    """The PX4 mixer of a TOML file, or the MAVion's (``None``: data/mavion-px4-mixer.toml)."""
+    if path is None:
+        text = resources.files(__package__).joinpath("data", PX4_DEFAULT).read_text(encoding="utf-8")
+        return parse_px4_mixer(tomllib.loads(text), "<built-in MAVion PX4 mixer>")
+    p = Path(path)
+    text = read_text(p, "mixer file", MixerError)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise MixerError(f"mixer file {str(p)!r} is malformed: {e}") from None
+    return parse_px4_mixer(data, str(p))
+
+
 def default_mixer_text() -> str:
     """The MAVion's mixer file (tailsitter_fmu/sitl/data/mavion-mixer.toml)."""
     return resources.files(__package__).joinpath("data", "mavion-mixer.toml").read_text(encoding="utf-8")
