@@ -3,9 +3,9 @@
  * last), and a stream parser that finds MAVLink 1 and 2 frames in what TCP delivers, checks their
  * checksum when it knows the message, and zero-fills a MAVLink 2 payload truncated by its sender.
  *
- * Only what the bridge speaks: it writes HIL_SENSOR (107), HIL_GPS (113), HIL_STATE_QUATERNION (115) and
- * HEARTBEAT (0); it reads HIL_ACTUATOR_CONTROLS (93), and skips the rest (PX4's HEARTBEAT and its
- * COMMAND_LONG asking for HIL_STATE_QUATERNION are checked and ignored).  The wire layouts and CRC_EXTRA
+ * Only what the bridge speaks: it writes HIL_SENSOR (107), HIL_GPS (113), HIL_STATE_QUATERNION (115); it
+ * reads HIL_ACTUATOR_CONTROLS (93), and checks and ignores PX4's HEARTBEAT and its COMMAND_LONG asking for
+ * HIL_STATE_QUATERNION; a frame of any other message is passed over byte by byte (counted), as garbage is.  The wire layouts and CRC_EXTRA
  * values are MAVLink's common.xml (pymavlink's `ordered_fieldnames`, `crc_extra`); tests/test_sitl_px4.py
  * decodes every frame written here with pymavlink and writes frames with pymavlink for the parser.
  * Header-only: every function is static.  No allocation. */
@@ -145,9 +145,9 @@ typedef struct {
     uint64_t frames, bad_crc, skipped_bytes, unknown;
 } MavParser;
 
-/* The next whole frame in the parser's buffer: 1 (into *m; unknown messages are skipped, counted),
- * 0 when the buffer holds no complete frame yet.  Bytes that cannot start a frame, and frames whose
- * checksum fails, are dropped and counted. */
+/* The next whole frame of a known message in the parser's buffer: 1 (into *m), 0 when the buffer holds
+ * no complete one yet.  Bytes that cannot start a frame, frames whose checksum fails and frames of other
+ * messages are dropped and counted. */
 static int mav_next(MavParser *ps, MavMessage *m) {
     for (;;) {
         size_t i = 0;
@@ -186,13 +186,17 @@ static int mav_next(MavParser *ps, MavMessage *m) {
             m->len = (int)len;
             memset(m->payload, 0, sizeof m->payload);
             memcpy(m->payload, ps->buf + head, len);
-        } else {
+        } else {   /* a message the bridge does not read, or not a frame at all: its checksum cannot be
+                      told, so it is passed over a byte at a time (a frame inside it would need a valid checksum) */
             ps->unknown++;
+            memmove(ps->buf, ps->buf + 1, ps->n - 1);
+            ps->n -= 1;
+            continue;
         }
         ps->frames++;
         memmove(ps->buf, ps->buf + total, ps->n - total);
         ps->n -= total;
-        if (ok) return 1;
+        return 1;
     }
 }
 

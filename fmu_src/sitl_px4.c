@@ -27,10 +27,10 @@
  *     (+ baro_sd Pa), its temperature, and the height as pressure_alt;
  *   differential pressure: a pitot along the nose, 0.5 rho u_a |u_a| (u_a the air-relative speed along b1,
  *     rho the FMU's air density) (+ dpres_sd Pa): PX4's airspeed is then u_a;
- * HIL_GPS: the position on the WGS 84 ellipsoid about the home (a local tangent plane: metres north and east
- *   over the radii of curvature at the home), the velocity, the course, fix 3D, 10 satellites, eph and
- *   epv; + a first-order Gauss-Markov bias (gps_bias_sd_h/_v, time constant gps_bias_tau) and white noise
- *   (gps_sd_h/_v, gps_vel_sd);
+ * HIL_GPS: the latitude and longitude of the position about the home by the azimuthal equidistant projection
+ *   on a sphere of 6371 km that PX4's own MapProjection inverts (src/lib/geo: reproject), so that PX4's local
+ *   position is the FMU's; the velocity, the course, fix 3D, 10 satellites, eph and epv; + a first-order
+ *   Gauss-Markov bias (gps_bias_sd_h/_v, time constant gps_bias_tau) and white noise (gps_sd_h/_v, gps_vel_sd);
  * HIL_STATE_QUATERNION: the truth (attitude, rates, position, velocity, airspeed, acceleration) in PX4's
  *   frame: PX4 logs it as its ground truth.
  * With every noise at 0 a dither of 1e-6 of each value's scale is added: PX4's sensor validator takes a
@@ -216,6 +216,20 @@ static void to_px4(const double v[3], double out[3]) {
     out[2] = -v[0];
 }
 
+/* PX4's MapProjection::reproject: the latitude and longitude (deg) of n, e metres from (lat0, lon0) */
+static void reproject(double lat0_deg, double lon0_deg, double n, double e, double *lat, double *lon) {
+    const double R = 6371000.0, k = TSP_PI / 180.0;
+    double la0 = lat0_deg * k, lo0 = lon0_deg * k, x = n / R, y = e / R, c = sqrt(x * x + y * y);
+    if (c > 0.0) {
+        double sc = sin(c), cc = cos(c);
+        *lat = asin(cc * sin(la0) + x * sc * cos(la0) / c) / k;
+        *lon = (lo0 + atan2(y * sc, c * cos(la0) * cc - x * sin(la0) * sc)) / k;
+    } else {
+        *lat = lat0_deg;
+        *lon = lon0_deg;
+    }
+}
+
 /* ISA troposphere: pressure (Pa) and temperature (K) at a height h above mean sea level (m) */
 static void isa(double h, double *p, double *T) {
     *T = 288.15 - 0.0065 * h;
@@ -279,9 +293,6 @@ static int send_sensors(Px4 *b) {
     put_u8(&w, 0);                                            /* id */
     len += mav_finish(b->frame + len, LEN_HIL_SENSOR, MSG_HIL_SENSOR, b->seq++, (uint8_t)c->sysid, (uint8_t)c->compid);
 
-    double lat0 = c->home_lat * TSP_PI / 180.0;
-    double s = sin(lat0), e2 = 6.69437999014e-3, a = 6378137.0;
-    double rn = a / sqrt(1.0 - e2 * s * s), rm = rn * (1.0 - e2) / (1.0 - e2 * s * s);
     if (c->gps_every > 0 && b->st.frames % (uint64_t)c->gps_every == 0) {
         double dt_gps = c->dt * c->gps_every;
         double k = c->gps_bias_tau > 0.0 ? exp(-dt_gps / c->gps_bias_tau) : 0.0;
@@ -293,8 +304,8 @@ static int send_sensors(Px4 *b) {
         double d = y[8] + b->bias[2] + noise(b, c->gps_sd_v, 1.0);
         double vn = y[9] + noise(b, c->gps_vel_sd, 1.0), ve = y[10] + noise(b, c->gps_vel_sd, 1.0);
         double vd = y[11] + noise(b, c->gps_vel_sd, 1.0);
-        double lat = c->home_lat + n / rm * 180.0 / TSP_PI;
-        double lon = c->home_lon + e / (rn * cos(lat0)) * 180.0 / TSP_PI;
+        double lat, lon;
+        reproject(c->home_lat, c->home_lon, n, e, &lat, &lon);
         double gs = hypot(vn, ve);
         double cog = atan2(ve, vn) * 180.0 / TSP_PI;
         if (cog < 0) cog += 360.0;
@@ -328,8 +339,10 @@ static int send_sensors(Px4 *b) {
         put_u64(&w, t_us);
         for (int i = 0; i < 4; i++) put_f32(&w, q[i]);
         for (int i = 0; i < 3; i++) put_f32(&w, gyro[i]);
-        put_i32(&w, llround((c->home_lat + y[6] / rm * 180.0 / TSP_PI) * 1e7));
-        put_i32(&w, llround((c->home_lon + y[7] / (rn * cos(lat0)) * 180.0 / TSP_PI) * 1e7));
+        double lat, lon;
+        reproject(c->home_lat, c->home_lon, y[6], y[7], &lat, &lon);
+        put_i32(&w, llround(lat * 1e7));
+        put_i32(&w, llround(lon * 1e7));
         put_i32(&w, llround((c->home_alt - y[8]) * 1000.0));
         for (int i = 0; i < 3; i++) put_i16(&w, lround(fmax(-32767.0, fmin(32767.0, y[9 + i] * 100.0))));
         put_u16(&w, (unsigned)llround(fmin(fmax(v[0], 0.0) * 100.0, 65535.0)));   /* indicated: the pitot's */

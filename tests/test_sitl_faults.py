@@ -83,7 +83,7 @@ def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_s
          "byte 0 is 0xff"),
         (["--mission", "circuit", "--params", binary], "parameter file '" + str(binary) + "' is not a text (UTF-8) "
          "file"),
-        (["--mission", ""], "--mission '': name a waypoint file"),
+        (["--mission", ""], "--mission '': name a mission file"),
         (["--mission", "circuit", "--ardupilot", tmp_path], "is a directory without arduplane or "
          "build/sitl/bin/arduplane"),
     ]
@@ -182,6 +182,7 @@ def test_ports_in_use_are_refused_naming_the_instance(tmp_path: Path, fmu_path: 
     finally:
         u.close()
     t = socket.socket()
+    t.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # (as ArduPilot binds it: a TIME_WAIT is no obstacle)
     t.bind(("127.0.0.1", tcp))
     t.listen(1)
     try:

@@ -104,7 +104,7 @@ def test_the_shipped_circuit_takes_off_flies_a_few_hundred_metres_and_lands_at_h
 
 
 @pytest.mark.parametrize("text, words", [
-    ("hello\n", ["not an ArduPilot waypoint file"]),
+    ("hello\n", ["not a waypoint file (QGC WPL 110"]),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n", ["no mission items"]),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t84\t0\t0\t0\n", [":3:", "7 fields"]),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t43.5\t1.4\t150\t1\n1\t0\t3\t84\t0\t0\t0\t0\tx\t0\t15\t1\n", [":3:", "not a number"]),

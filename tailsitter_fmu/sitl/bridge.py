@@ -10,7 +10,6 @@ MAVLink, write the live view and watch the flight between chunks.
 from __future__ import annotations
 
 import ctypes as C
-import enum
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,8 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from ..simulation import Unpacked, resource_uri
-from ..variables import BY_NAME, INPUTS, OUTPUTS
+from ..variables import BY_NAME
+from .core import BRIDGE_INPUTS, RECORDED, BridgeError, Served, Wind
 from .mixer import Mixer
+
+__all__ = ["Bridge", "BridgeError", "Served", "Wind", "RECORDED", "BRIDGE_INPUTS", "SENSORS", "Status"]
 
 U = C.c_uint
 D = C.c_double
@@ -27,26 +29,6 @@ D = C.c_double
 # the order of the JSON reply (fmu_src/sitl_bridge.c, format_reply)
 SENSORS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "pos_n", "pos_e", "pos_d",
            "vel_n", "vel_e", "vel_d", "quat_w", "quat_x", "quat_y", "quat_z", "airspeed")
-BRIDGE_INPUTS = ("omega1", "omega2", "delta1", "delta2", "wind_n", "wind_e", "wind_d")
-# what a flight records: every output and input of the FMU (the columns of a result CSV)
-RECORDED = tuple(OUTPUTS) + tuple(INPUTS)
-
-
-class BridgeError(RuntimeError):
-    """The bridge stopped: the message says why (a bad packet, a PWM out of range, an FMU error...);
-    ``rows``: what the failed call recorded before the fault (nothing is lost)."""
-
-    def __init__(self, message: str, rows: np.ndarray | None = None) -> None:
-        super().__init__(message)
-        self.rows = rows if rows is not None else np.zeros((0, len(RECORDED) + 1))
-
-
-class Served(enum.IntEnum):
-    CHUNK_DONE = 0
-    TIMEOUT = 1
-    RESTARTED = 2
-    WALL = 3
-    ERROR = -1
 
 
 class TssConfig(C.Structure):
@@ -96,18 +78,6 @@ def _library(path: Path) -> C.CDLL:
         lib.tss_close.restype = None
         _LIBS[key] = lib
     return _LIBS[key]
-
-
-@dataclass(frozen=True)
-class Wind:
-    """The wind of a flight: rows (wind_n, wind_e, wind_d) at t = k dt, m/s (held after the last)."""
-
-    table: np.ndarray
-    dt: float
-
-    @staticmethod
-    def calm() -> "Wind":
-        return Wind(np.zeros((1, 3)), 1.0)
 
 
 @dataclass

@@ -18,6 +18,10 @@ own::
     turbulence_height = 15.0
     duration = 1200.0
 
+    [sensors]           # PX4 only: the simulated sensors' rates and noise (sensors.py, docs/sitl-px4.md)
+    noise = true
+    seed = 0
+
 A scenario flies a planned path, so its turbulence is the frozen field sampled along that path.  A
 SITL flight is the autopilot's, unknown in advance: its turbulence is the same frozen field sampled
 at a constant air-relative speed ``advection_speed`` (m/s, combined with the turbulence's own rms
@@ -39,7 +43,9 @@ from ..flight.plan import wind_profile
 from ..flight.scenario_file import environment_from_dict
 from ..flight.settings import ScenarioError, Turbulence, Wind
 from ..flight.turbulence import advection_speed, intensities, sample, scale_lengths
-from .bridge import Wind as WindTable
+from .core import Wind as WindTable
+from .sensors import Sensors
+from .sensors import check as check_sensors
 
 WIND_DT = 0.02  # s between two rows of the wind table (the bridge interpolates linearly)
 MAX_DURATION = 7200.0  # s
@@ -59,18 +65,21 @@ class Environment:
     parameters: dict[str, float] = field(default_factory=dict)
     sitl: SitlSettings = field(default_factory=SitlSettings)
     source: str = "<defaults>"
+    sensors: Sensors = field(default_factory=Sensors)
+    has_sensors: bool = False      # the file has a [sensors] table (which only the PX4 bridge reads)
 
 
 def parse_environment(data: dict, source: str = "<settings>") -> Environment:
-    wind, turb, params, tables = environment_from_dict(data, source, {"sitl": SitlSettings})
+    wind, turb, params, tables = environment_from_dict(data, source, {"sitl": SitlSettings, "sensors": Sensors})
     s = tables["sitl"]
+    sensors = check_sensors(tables["sensors"], source)
     if not 0.0 <= s.advection_speed <= 100.0:
         raise ScenarioError(f"{source}: [sitl] advection_speed = {s.advection_speed:g} m/s must be within 0 to 100")
     if not 0.0 <= s.turbulence_height <= 10000.0:
         raise ScenarioError(f"{source}: [sitl] turbulence_height = {s.turbulence_height:g} m must be within 0 to 10000")
     if not 0.0 < s.duration <= MAX_DURATION:
         raise ScenarioError(f"{source}: [sitl] duration = {s.duration:g} s must be within 0 to {MAX_DURATION:g} s")
-    return Environment(wind, turb, params, s, source)
+    return Environment(wind, turb, params, s, source, sensors, "sensors" in data)
 
 
 def load_environment(path: str | Path | None) -> Environment:
@@ -94,7 +103,7 @@ def with_wind(env: Environment, speed: float | None, from_deg: float | None) -> 
             "rise": w.rise}
     data = {k: v for k, v in data.items() if v is not None}
     wind = environment_from_dict({"wind": data}, "--wind")[0]
-    return Environment(wind, env.turbulence, env.parameters, env.sitl, env.source)
+    return Environment(wind, env.turbulence, env.parameters, env.sitl, env.source, env.sensors, env.has_sensors)
 
 
 def wind_table(env: Environment) -> WindTable:

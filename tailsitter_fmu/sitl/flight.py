@@ -1,11 +1,16 @@
-"""A SITL flight from start to end: what is checked before anything starts, the order things start
-in, the unattended mission (upload, arm, AUTO, until it disarms on the ground), and what is kept.
+"""A SITL flight from start to end, for either autopilot: what is checked before anything starts, the
+order things start in, the unattended mission (upload, arm, fly until it disarms on the ground), and
+what is kept.
 
-``run(cfg)`` checks every input first (the ArduPlane binary, the mission, the mixer, the parameters,
-the settings, the output path, the ports), then opens the bridge, starts ArduPlane in a scratch
-directory, and either flies ``cfg.mission`` unattended or serves until ArduPilot stops or the user
-interrupts.  Whatever happens, ArduPilot is stopped, the bridge closed, the scratch directory
-removed; the rows flown so far and ArduPilot's log are written (atomically) when there are any.
+``run(cfg)`` checks every input first (the autopilot's build, the mission, the mixer, the parameters,
+the settings, the output path, the ports), then opens the bridge, starts the autopilot in a scratch
+directory, and either flies ``cfg.mission`` unattended or serves until the autopilot stops or the user
+interrupts.  Whatever happens, the autopilot is stopped, the bridge closed, the scratch directory
+removed; the rows flown so far and the autopilot's own log are written (atomically) when there are any.
+
+What is the same for ArduPilot and PX4 is here (and in session.py, summary.py, environment.py); what
+differs (the protocol and its bridge, the mixer's outputs, the MAVLink dialect, the mission upload and
+start, the process) is an :class:`Autopilot` (ardupilot_flight.py, px4_flight.py).
 """
 
 from __future__ import annotations
@@ -13,73 +18,64 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
-import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from ..files import atomic_write, check_writable
+from ..files import check_writable
 from ..parameters import check as check_parameters
 from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
-from . import mission as missions
-from .ardupilot import ArduPilot, ArduPilotError, Home, find_binary, ports
-from .bridge import Bridge, Status
-from .environment import Environment, wind_table
-from .instances import TCP, UDP, port_free
-from .mavlink import Link, LinkError, VehicleState, mavlink
-from .mixer import Mixer, load_mixer
+from .ardupilot_flight import Ardupilot
+from .config import Config, Result, SitlError, data_file, keep_newest  # noqa: F401 (the module's API)
+from .environment import Environment
+from .mavlink import Link, LinkError, VehicleState
+from .mixer import Mixer
+from .px4_flight import Px4Autopilot
 from .session import RECORD_COLUMNS, Session, SessionError
-from .summary import Summary, summarise
+from .summary import summarise
 
-DEFAULT_PARM = "mavion.parm"
+AUTOPILOTS = ("ardupilot", "px4")
 FORCED = {"actuator_dynamics": 1.0, "ground_contact": 1.0}   # the bridge's vehicle takes off from the ground
+LOG_FLUSH = 3.0   # s (simulated) served after the disarm: the autopilot writes the rest of its log
 
 
-class SitlError(RuntimeError):
-    """A SITL run that cannot start or did not finish; the message says why."""
+class Process(Protocol):
+    def alive(self) -> bool: ...
+    def died(self) -> str: ...
+    def stop(self) -> None: ...
 
 
-def data_file(name: str) -> Path:
-    return Path(__file__).resolve().parent / "data" / name
+class Autopilot(Protocol):
+    """What one autopilot brings to a flight (ardupilot_flight.Ardupilot, px4_flight.Px4Autopilot)."""
+
+    name: str              # "ArduPilot", "PX4"
+    log_suffix: str        # its own log beside the CSV: ".bin", ".ulg"
+    frame_rate: float      # physics frames per second (record_every = frame_rate / record_rate)
+    waits_for: str         # what the session waits for from it ("servo packet", ...)
+    process: Process | None
+
+    def prepare(self, cfg: Config) -> None: ...                                   # find, check: before anything starts
+    def mixer(self, cfg: Config) -> Mixer: ...
+    def mission(self, cfg: Config) -> tuple[list, list[int]]: ...                 # (items to upload, commands by seq)
+    def open_bridge(self, cfg: Config, u: Unpacked, mixer: Mixer, start: dict[str, float], record_every: int): ...
+    def idle_reason(self, bridge: object, timeout: float) -> str | None: ...
+    def start(self, cfg: Config, work: Path) -> None: ...
+    def connect(self, cfg: Config, session: Session) -> Link: ...
+    def fly(self, link: Link, session: Session, items: list, cfg: Config) -> None: ...   # until it flies the mission
+    def serve(self, cfg: Config, session: Session) -> tuple[Link | None, Callable[[], None]]: ...  # without a mission
+    def keep_log(self, work: Path, dest: Path) -> Path | None: ...
 
 
-@dataclass
-class Config:
-    fmu: Path
-    loop_library: Path
-    ardupilot: Path | None = None            # the binary (None: find_binary's search)
-    attach: bool = False                     # serve an ArduPilot started by the user
-    defaults: tuple[Path, ...] = ()          # parameter files for ArduPilot (empty: the MAVion's)
-    mixer: Path | None = None
-    mission: Path | None = None              # an unattended flight of this waypoint file
-    out: Path | None = None                  # the result CSV; ArduPilot's log beside it (.bin)
-    environment: Environment = field(default_factory=Environment)
-    params: dict[str, float] = field(default_factory=dict)   # FMU parameter overrides
-    instance: int = 0
-    speedup: float = 100.0
-    home: Home = field(default_factory=Home)
-    record_rate: float = 100.0               # Hz
-    time_limit: float = 900.0                # s of simulated time for the whole mission
-    startup_timeout: float = 60.0            # s (wall) for ArduPilot's first packet
-    packet_timeout: float = 10.0             # s (wall) without a packet: ArduPilot stopped
-    ready_timeout: float = 180.0             # s (simulated) for the pre-arm checks
-    on_rows: Callable[[np.ndarray], None] | None = None
-    say: Callable[[str], None] = print
-
-
-@dataclass
-class Result:
-    rows: np.ndarray                          # RECORD_COLUMNS
-    summary: Summary | None
-    log: Path | None                          # ArduPilot's .bin, kept beside the CSV
-    texts: list[tuple[float, str]]
-    wall: float
-    error: str | None = None
-    bridge: Status | None = None              # the bridge's counters at the end (packets, time per part)
+def autopilot_of(cfg: Config) -> Autopilot:
+    if cfg.autopilot == "ardupilot":
+        return Ardupilot()
+    if cfg.autopilot == "px4":
+        return Px4Autopilot()
+    raise SitlError(f"autopilot {cfg.autopilot!r}: one of {', '.join(AUTOPILOTS)}")
 
 
 def standing_heading(env: Environment) -> float:
@@ -107,14 +103,14 @@ def start_values(cfg: Config) -> dict[str, float]:
     return p
 
 
-def check_outputs(out: Path, inputs: list) -> None:
-    """The result CSV ``out`` and ArduPilot's log beside it (``out`` with ``.bin``) can be written, and
-    neither is the log itself nor one of the run's ``inputs`` (paths or None): a run never writes over
-    what it reads."""
-    if out.suffix.lower() == ".bin":
-        raise SitlError(f"--out {str(out)!r}: ArduPilot's log is written beside the CSV as {out.stem}.bin; name the "
-                        "CSV FILE.csv")
-    log = out.with_suffix(".bin")
+def check_outputs(out: Path, inputs: Sequence, log_suffix: str = ".bin", who: str = "ArduPilot") -> None:
+    """The result CSV ``out`` and the autopilot's log beside it (``out`` with ``log_suffix``) can be written,
+    and neither is the log itself nor one of the run's ``inputs`` (paths or None): a run never writes
+    over what it reads."""
+    if out.suffix.lower() in (".bin", ".ulg"):
+        raise SitlError(f"--out {str(out)!r}: {who}'s log is written beside the CSV as {out.stem}{log_suffix}; name "
+                        "the CSV FILE.csv")
+    log = out.with_suffix(log_suffix)
     check_writable(out)
     check_writable(log)
     written = {out.resolve(): out, log.resolve(): log}
@@ -125,30 +121,18 @@ def check_outputs(out: Path, inputs: list) -> None:
                             f"({str(p)!r}): choose another --out")
 
 
-def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
-    """Every check that needs nothing started: (binary, mission items, mixer, start values)."""
-    binary = None if cfg.attach else find_binary(cfg.ardupilot)
-    items = missions.load(cfg.mission) if cfg.mission is not None else []
-    mixer = load_mixer(cfg.mixer)
+def prepare(cfg: Config, ap: Autopilot) -> tuple[list, list[int], Mixer, dict[str, float]]:
+    """Every check that needs nothing started: (mission items to upload, their commands, mixer, start values)."""
+    items, commands = ap.mission(cfg)
+    mixer = ap.mixer(cfg)
     start = start_values(cfg)
     for d in cfg.defaults:
         if not Path(d).is_file():
-            raise SitlError(f"ArduPilot parameter file {str(d)!r} does not exist")
+            raise SitlError(f"{ap.name} parameter file {str(d)!r} does not exist")
     if cfg.out is not None:
-        check_outputs(cfg.out, [cfg.mission, cfg.mixer, cfg.fmu, *cfg.defaults])
-    if not 0 <= cfg.instance <= 100:
-        raise SitlError(f"instance {cfg.instance} must be within 0 to 100 (ports 5760 + 10 N, 9002 + 10 N)")
-    tcp, udp = ports(cfg.instance)
-    if not port_free(udp, UDP):
-        raise SitlError(f"UDP port {udp} (the JSON physics port of instance {cfg.instance}) is in use: another "
-                        f"bridge or simulator runs; pick another instance (-I)")
-    if not cfg.attach and not port_free(tcp, TCP):
-        raise SitlError(f"TCP port {tcp} (ArduPilot's MAVLink port of instance {cfg.instance}) is in use: another "
-                        f"ArduPilot runs; pick another instance (-I)")
-    return binary, items, mixer, start
-
-
-LOG_FLUSH = 3.0   # s (simulated) served after the disarm: ArduPilot writes the rest of its log
+        check_outputs(cfg.out, [cfg.mission, cfg.mixer, cfg.fmu, *cfg.defaults], ap.log_suffix, ap.name)
+    ap.prepare(cfg)
+    return items, commands, mixer, start
 
 
 def _settle(session: Session, seconds: float) -> None:
@@ -158,18 +142,9 @@ def _settle(session: Session, seconds: float) -> None:
         time.sleep(0.01)
 
 
-def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None:
-    say = cfg.say
-    link.wait(lambda s: s.heartbeats > 0, "ArduPilot's first heartbeat", 30.0)
-    # the phase of every recorded row comes from these (docs/sitl.md): 10 Hz instead of ArduPilot's 1-2 Hz
-    for msg in (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
-                mavlink.MAVLINK_MSG_ID_HEARTBEAT):
-        link.message_interval(msg, 10.0)
-    link.wait(lambda s: s.prearm_ok and s.gps_fix >= 3, "ArduPilot's pre-arm checks (EKF, GPS)", cfg.ready_timeout)
-    link.upload_mission(items)
-    say(f"t = {session.t:6.1f} s: mission of {len(items) - 1} items uploaded; AUTO, arming")
-    link.set_mode("AUTO")
-    link.arm()
+def fly_to_disarm(link: Link, session: Session, cfg: Config) -> None:
+    """After the mission started: until the vehicle disarms (SitlError past the time limit, SessionError on
+    a crash or a fault), then LOG_FLUSH s more for the autopilot's log."""
     t_end = session.t + cfg.time_limit
     while not link.wait(lambda s: not s.armed, "the vehicle to disarm", 1.0, wall_timeout=1.0, quiet=True):
         session.check()
@@ -182,97 +157,53 @@ def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None
     _settle(session, LOG_FLUSH)
 
 
-MONITOR_PORT_OFFSET = 2   # SERIAL1 of SITL (tcp 5762 + 10 N): MAVLink, free while a ground station has SERIAL0
-
-
-class _Monitor:
-    """Without a mission: the flight phase from ArduPilot's SERIAL1, connected in the background (it
-    listens only once a ground station has connected to SERIAL0); the phase stays "ground" without it."""
-
-    def __init__(self, port: int, session: Session, alive: Callable[[], bool]) -> None:
-        self.port, self.session, self.alive = port, session, alive
-        self.link: Link | None = None
-        self._stop = False
-        self._thread = threading.Thread(target=self._run, name="sitl-monitor", daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop and self.link is None:
-            try:
-                link = Link(self.port, lambda: self.session.t, lambda: self.alive() and not self._stop,
-                            connect_timeout=1.0)
-            except LinkError:
-                continue
-            self.link = link
-            self.session.set_state(link.state)
-            try:
-                link.wait(lambda s: s.heartbeats > 0, "a heartbeat", 60.0)
-                for msg in (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_HEARTBEAT):
-                    link.message_interval(msg, 10.0)
-            except LinkError:
-                pass
-
-    def stop(self) -> None:
-        self._stop = True
-        self._thread.join(timeout=3.0)
-
-
 def run(cfg: Config) -> Result:
-    """The whole run (module doc).  SitlError/ArduPilotError/MixerError/MissionError/ParameterError
-    before anything starts; after that a Result, with ``error`` set when the flight did not end well."""
-    binary, items, mixer, start = prepare(cfg)
+    """The whole run (module doc).  SitlError, ArduPilotError, Px4Error, MixerError, MissionError,
+    ParameterError before anything starts; after that a Result, with ``error`` set when the flight did
+    not end well."""
+    ap = autopilot_of(cfg)
+    items, commands, mixer, start = prepare(cfg, ap)
     t0 = time.monotonic()
-    say = cfg.say
     u: Unpacked = unpack(cfg.fmu)
     work = Path(tempfile.mkdtemp(prefix="tailsitter-sitl-"))
-    tcp, udp = ports(cfg.instance)
-    bridge: Bridge | None = None
-    ap: ArduPilot | None = None
+    bridge = None
     link: Link | None = None
     session: Session | None = None
     error: str | None = None
     log: Path | None = None
     flight_wall = math.nan
-    monitor: _Monitor | None = None
-    bridge_status: Status | None = None
+    stop_serving: Callable[[], None] = lambda: None  # noqa: E731
+    bridge_status = None
     try:
-        every = max(1, int(round(1200.0 / cfg.record_rate)))
-        bridge = Bridge(u, cfg.loop_library, mixer, start, wind_table(cfg.environment), port=udp, record_every=every)
+        every = max(1, int(round(ap.frame_rate / cfg.record_rate)))
+        bridge = ap.open_bridge(cfg, u, mixer, start, every)
         state_ref: list[VehicleState | None] = [None]
         session = Session(bridge, lambda: state_ref[0], cfg.on_rows, packet_timeout=cfg.packet_timeout,
-                          first_packet_timeout=cfg.startup_timeout, commands=[it.command for it in items])
+                          first_packet_timeout=cfg.startup_timeout, commands=commands, who=ap.name,
+                          waits_for=ap.waits_for, idle_reason=lambda t: ap.idle_reason(bridge, t))
         if not cfg.attach:
-            parms = cfg.defaults or (data_file(DEFAULT_PARM),)
-            ap = ArduPilot(binary, work, tuple(Path(p).resolve() for p in parms), cfg.instance, cfg.speedup, cfg.home)
-            ap.start()
-            say(f"ArduPlane SITL {binary} started (instance {cfg.instance}: MAVLink tcp:127.0.0.1:{tcp}, "
-                f"JSON physics udp:{udp})")
+            ap.start(cfg, work)
         session.start()
-        alive = ap.alive if ap is not None else (lambda: True)
-
         if items:
             try:
-                link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
+                link = ap.connect(cfg, session)
                 state_ref[0] = link.state
-                _arm_and_fly(link, session, items, cfg)
+                ap.fly(link, session, items, cfg)
+                fly_to_disarm(link, session, cfg)
             except (LinkError, SessionError, SitlError) as e:
                 error = _why(e, ap, session)
             flight_wall = time.monotonic() - (session.started_wall or t0)
         else:
-            say("serving: connect your ground station to tcp:127.0.0.1:%d (ArduPilot waits for it); Ctrl-C ends"
-                % tcp if not cfg.attach else f"serving ArduPilot's JSON packets on udp:{udp}; Ctrl-C ends")
-            monitor = _Monitor(tcp + MONITOR_PORT_OFFSET, session, alive)
-            monitor.start()
+            link, stop_serving = ap.serve(cfg, session)
+            alive = ap.process.alive if ap.process is not None else (lambda: True)
             while session.running:
-                if ap is not None and not ap.alive():
+                if not alive():
                     break
-                if session.idle.is_set():   # ArduPilot stopped sending (or never started): the session ends
+                if session.idle.is_set():   # the autopilot stopped sending (or never started): the session ends
                     if session.bridge.status.packets == 0:
-                        error = f"ArduPilot sent no servo packet in {cfg.startup_timeout:g} s"
+                        error = session.idle_message()
                     else:
-                        say(f"ArduPilot sent no servo packet for {cfg.packet_timeout:g} s: done")
+                        cfg.say(f"{session.idle_message()}: done")
                     break
                 time.sleep(0.1)
             if session.error:
@@ -280,11 +211,9 @@ def run(cfg: Config) -> Result:
     except KeyboardInterrupt:
         error = "interrupted"
     finally:
-        if monitor is not None:
-            monitor.stop()
-            link = monitor.link
-        if ap is not None:
-            ap.stop()           # the bridge still answers while ArduPilot shuts down
+        stop_serving()
+        if ap.process is not None:
+            ap.process.stop()           # the bridge still answers while the autopilot shuts down
         if link is not None:
             link.close()
         if session is not None:
@@ -294,14 +223,15 @@ def run(cfg: Config) -> Result:
             bridge.close()
         u.close()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
-        if cfg.out is not None and ap is not None:
-            log = _keep_log(work, cfg.out.with_suffix(".bin"))
+        if cfg.out is not None and ap.process is not None:
+            log = ap.keep_log(work, cfg.out.with_suffix(ap.log_suffix))
         shutil.rmtree(work, ignore_errors=True)
     texts = link.state.texts if link is not None else []
     if error is None and session is not None and session.crash is not None:
         error = f"the vehicle crashed at t = {session.crash.time:.2f} s: it {session.crash.reason}"
-    if ap is not None and error is None and items and not ap.alive() and ap.proc and ap.proc.returncode not in (0, -15, -9):
-        error = ap.died()
+    proc = ap.process
+    if proc is not None and error is None and items and not proc.alive() and _died_badly(proc):
+        error = proc.died()
     wall = time.monotonic() - t0
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
@@ -309,13 +239,18 @@ def run(cfg: Config) -> Result:
     return Result(rows, summary, log, texts, wall, error, bridge_status)
 
 
-def _why(e: Exception, ap: ArduPilot | None, session: Session | None) -> str:
+def _died_badly(proc: Process) -> bool:
+    code = getattr(getattr(proc, "proc", None), "returncode", None)
+    return code not in (0, -15, -9, None)
+
+
+def _why(e: Exception, ap: Autopilot, session: Session | None) -> str:
     if session is not None and session.error is not None:
         return f"the bridge stopped: {session.error}"
     if session is not None and session.crash is not None:
         return f"the vehicle crashed at t = {session.crash.time:.2f} s: it {session.crash.reason}"
-    if ap is not None and not ap.alive():
-        return ap.died()
+    if ap.process is not None and not ap.process.alive():
+        return ap.process.died()
     return str(e)
 
 
@@ -327,15 +262,5 @@ def write_rows(rows: np.ndarray, path: Path) -> None:
     write_result(arr, path)
 
 
-def _keep_log(work: Path, dest: Path) -> Path | None:
-    """ArduPilot's newest DataFlash log of the run (logs/*.BIN) copied to ``dest`` atomically."""
-    logs = sorted((work / "logs").glob("*.BIN"), key=lambda p: p.stat().st_mtime) if (work / "logs").is_dir() else []
-    if not logs:
-        return None
-    src = logs[-1]
-    atomic_write(dest, lambda tmp: shutil.copyfile(src, tmp))
-    return dest
-
-
-__all__ = ["Config", "Result", "SitlError", "ArduPilotError", "run", "prepare", "start_values", "write_rows",
-           "data_file"]
+__all__ = ["Config", "Result", "SitlError", "run", "prepare", "start_values", "write_rows", "data_file",
+           "check_outputs", "keep_newest", "AUTOPILOTS"]

@@ -1,15 +1,18 @@
-"""ArduPilot over MAVLink (pymavlink): connect, read its state, upload a mission, arm, change mode.
+"""An autopilot over MAVLink (pymavlink): connect, read its state, upload a mission, arm, change mode.
 
-A :class:`Link` keeps one TCP connection to ArduPilot's SERIAL0 and a reader thread that folds every
-message into :class:`VehicleState` (flight mode, armed, VTOL and landed state, mission item, status
-texts).  Every wait is bounded twice: in simulated seconds (``clock``, the bridge's FMU time: the
-autopilot's time) and in wall seconds, and says what it waited for when it gives up.
+A :class:`Link` keeps one connection to the autopilot (ArduPilot: TCP to its SERIAL0; PX4: UDP, where its
+onboard link sends) and a reader thread that folds every message into :class:`VehicleState` (flight mode,
+armed, VTOL and landed state, mission item, status texts).  What differs between the autopilots is a
+:class:`Dialect`: the system id to talk to, the flight modes and how to ask for one, whether it needs
+a ground station's heartbeat.  Every wait is bounded twice: in simulated seconds (``clock``, the
+bridge's FMU time: the autopilot's time) and in wall seconds, and says what it waited for when it gives up.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -29,6 +32,36 @@ PLANE_MODES: dict[int, str] = {
 MODE_NUMBERS = {v: k for k, v in PLANE_MODES.items()}
 
 
+@dataclass(frozen=True)
+class Dialect:
+    """How one autopilot speaks: its name (for messages), system id, flight modes (custom_mode -> name),
+    the DO_SET_MODE parameters of a mode name, and whether it needs a ground station's HEARTBEAT (PX4
+    sends its status texts only to a link that has one; it counts a link lost after a few seconds)."""
+
+    name: str = "ArduPilot"
+    system: int = 1
+    component: int = 1
+    modes: dict[int, str] = field(default_factory=lambda: dict(PLANE_MODES))
+    gcs_heartbeat: bool = False
+
+    def mode_number(self, name: str) -> int:
+        for k, v in self.modes.items():
+            if v == name:
+                return k
+        raise LinkError(f"{self.name} has no flight mode {name!r}")
+
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        """DO_SET_MODE's parameters: ArduPilot (custom-mode flag, mode number); PX4 (custom-mode flag, main
+        mode, sub mode) from its custom_mode (main << 16 | sub << 24)."""
+        n = self.mode_number(name)
+        if self.name == "PX4":
+            return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, (n >> 16) & 0xFF, (n >> 24) & 0xFF)
+        return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, n)
+
+
+ARDUPILOT = Dialect()
+
+
 class LinkError(RuntimeError):
     """MAVLink with ArduPilot failed or timed out; the message says what was waited for."""
 
@@ -44,38 +77,52 @@ class VehicleState:
     mission_reached: int = -1
     gps_fix: int = 0
     prearm_ok: bool = False
+    home: bool = False         # HOME_POSITION received
     texts: list[tuple[float, str]] = field(default_factory=list)   # (simulated time, STATUSTEXT)
+    modes: dict[int, str] = field(default_factory=lambda: dict(PLANE_MODES), repr=False)
 
     @property
     def mode_name(self) -> str:
-        return PLANE_MODES.get(self.mode, str(self.mode))
+        return self.modes.get(self.mode, str(self.mode))
 
 
 class Link:
-    """One MAVLink connection to ArduPilot (tcp:127.0.0.1:port) with a reader thread."""
+    """One MAVLink connection to an autopilot with a reader thread: TCP to ``host:port`` (ArduPilot), or,
+    with ``udp``, listening on UDP ``host:port`` for what the autopilot sends there (PX4's onboard link)."""
 
     def __init__(self, port: int, clock: Callable[[], float], alive: Callable[[], bool],
                  connect_timeout: float = 30.0, host: str = "127.0.0.1",
-                 guard: Callable[[], None] | None = None) -> None:
+                 guard: Callable[[], None] | None = None, dialect: Dialect = ARDUPILOT, udp: bool = False) -> None:
         self.clock = clock          # simulated time, s
-        self.alive = alive          # is ArduPilot still running?
+        self.alive = alive          # is the autopilot still running?
         self.guard = guard          # raises to end any wait (the bridge stopped, no packets)
-        self.state = VehicleState()
+        self.dialect = dialect
+        self.who = dialect.name
+        self.state = VehicleState(modes=dict(dialect.modes))
         self._cond = threading.Condition()
         self._acks: dict[int, int] = {}
         self._mission: list = []
         self._stop = threading.Event()
-        self.conn = self._connect(host, port, connect_timeout)
+        self._last_heartbeat = -math.inf
+        self._sending = threading.Lock()   # pymavlink's encoder is not thread-safe (sequence numbers, buffer)
+        self.conn = self._bind(host, port) if udp else self._connect(host, port, connect_timeout)
         self.closed_by_peer = False
         self.conn.handle_eof = self.conn.handle_disconnect = self._peer_closed   # (pymavlink prints, reconnects)
         self._thread = threading.Thread(target=self._read, name="mavlink-reader", daemon=True)
         self._thread.start()
 
+    def _bind(self, host: str, port: int):  # type: ignore[no-untyped-def]
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                return mavutil.mavlink_connection(f"udpin:{host}:{port}", source_system=255)
+        except OSError as e:
+            raise LinkError(f"cannot listen for {self.who}'s MAVLink on udp:{host}:{port}: {e.strerror or e}") from None
+
     def _connect(self, host: str, port: int, timeout: float):  # type: ignore[no-untyped-def]
         deadline = time.monotonic() + timeout
         while True:
             if not self.alive():
-                raise LinkError(f"ArduPilot stopped before it listened on tcp:{host}:{port}")
+                raise LinkError(f"{self.who} stopped before it listened on tcp:{host}:{port}")
             if self.guard is not None:
                 self.guard()
             with contextlib.redirect_stdout(io.StringIO()):   # pymavlink prints every refused attempt
@@ -84,17 +131,30 @@ class Link:
                 except OSError as e:
                     last = e
             if time.monotonic() > deadline:
-                raise LinkError(f"no MAVLink connection to ArduPilot on tcp:{host}:{port} within {timeout:g} s "
+                raise LinkError(f"no MAVLink connection to {self.who} on tcp:{host}:{port} within {timeout:g} s "
                                 f"({last.strerror or last})")
             time.sleep(0.05)
 
     # --- reading -----------------------------------------------------------------------------------
     def _peer_closed(self) -> None:
         self.closed_by_peer = True
-        raise ConnectionError("ArduPilot closed the MAVLink connection")
+        raise ConnectionError(f"{self.who} closed the MAVLink connection")
+
+    def _heartbeat(self) -> None:
+        """A ground station's HEARTBEAT every simulated half second (dialect.gcs_heartbeat)."""
+        t = self.clock()
+        if t - self._last_heartbeat >= 0.5 or t < self._last_heartbeat:
+            self._last_heartbeat = t
+            try:
+                with self._sending:
+                    self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            except (OSError, AttributeError):   # (no peer address yet on UDP)
+                pass
 
     def _read(self) -> None:
         while not self._stop.is_set():
+            if self.dialect.gcs_heartbeat:
+                self._heartbeat()
             try:
                 m = self.conn.recv_match(blocking=True, timeout=0.1)
             except (OSError, ValueError):
@@ -112,15 +172,17 @@ class Link:
         kind = m.get_type()
         s = self.state
         with self._cond:
-            if kind == "HEARTBEAT" and m.get_srcSystem() == 1 and m.get_srcComponent() == 1 \
-                    and m.type != mavlink.MAV_TYPE_GCS:
+            if kind == "HEARTBEAT" and m.get_srcSystem() == self.dialect.system \
+                    and m.get_srcComponent() == self.dialect.component and m.type != mavlink.MAV_TYPE_GCS:
                 s.heartbeats += 1
                 s.mode = m.custom_mode
                 s.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             elif kind == "EXTENDED_SYS_STATE":
                 s.vtol_state, s.landed_state = m.vtol_state, m.landed_state
             elif kind == "STATUSTEXT":
-                s.texts.append((self.clock(), m.text))
+                s.texts.append((self.clock(), m.text.strip()))   # (PX4's end in a tab)
+            elif kind == "HOME_POSITION":
+                s.home = True
             elif kind == "COMMAND_ACK":
                 self._acks[m.command] = m.result
             elif kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
@@ -133,8 +195,9 @@ class Link:
                 s.gps_fix = m.fix_type
             elif kind == "SYS_STATUS":
                 bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
-                s.prearm_ok = bool(m.onboard_control_sensors_health & bit) if m.onboard_control_sensors_present & bit \
-                    else s.prearm_ok
+                # (ArduPilot marks the check present; PX4 sets only its health bit)
+                known = (m.onboard_control_sensors_present | m.onboard_control_sensors_health) & bit
+                s.prearm_ok = bool(m.onboard_control_sensors_health & bit) if known else s.prearm_ok
             else:
                 return
             self._cond.notify_all()
@@ -150,7 +213,7 @@ class Link:
         with self._cond:
             while not predicate(self.state):
                 if not self.alive() or self.closed_by_peer:
-                    raise LinkError(f"ArduPilot stopped while waiting for {what}")
+                    raise LinkError(f"{self.who} stopped while waiting for {what}")
                 if self.guard is not None:
                     self.guard()
                 if self.clock() > t_end:
@@ -167,7 +230,7 @@ class Link:
 
     def _last_texts(self, n: int = 4) -> str:
         texts = [t for _, t in self.state.texts[-n:]]
-        return ("; ArduPilot said: " + " | ".join(texts)) if texts else ""
+        return (f"; {self.who} said: " + " | ".join(texts)) if texts else ""
 
     # --- commands ------------------------------------------------------------------------------------
     def command(self, cmd: int, params: Sequence[float] = (), what: str = "", sim_timeout: float = 10.0) -> None:
@@ -175,21 +238,21 @@ class Link:
         p = list(params) + [0.0] * (7 - len(params))
         with self._cond:
             self._acks.pop(cmd, None)
-        self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
+        with self._sending:
+            self.conn.mav.command_long_send(self.dialect.system, self.dialect.component, cmd, 0, *p)
         name = what or mavlink.enums["MAV_CMD"][cmd].name
         self.wait(lambda s: cmd in self._acks, f"the answer to {name}", sim_timeout)
         result = self._acks[cmd]
         if result != mavlink.MAV_RESULT_ACCEPTED:
             res = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] else str(result)
-            raise LinkError(f"ArduPilot refused {name}: {res}" + self._last_texts())
+            raise LinkError(f"{self.who} refused {name}: {res}" + self._last_texts())
 
     def message_interval(self, msg_id: int, hz: float) -> None:
         self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), f"a {hz:g} Hz stream of message {msg_id}")
 
     def set_mode(self, name: str, sim_timeout: float = 10.0) -> None:
-        number = MODE_NUMBERS[name]
-        self.command(mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number), f"mode {name}",
-                     sim_timeout)
+        number = self.dialect.mode_number(name)
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, self.dialect.set_mode_params(name), f"mode {name}", sim_timeout)
         self.wait(lambda s: s.mode == number, f"mode {name}", sim_timeout)
 
     def arm(self, sim_timeout: float = 10.0) -> None:
@@ -197,32 +260,38 @@ class Link:
         self.wait(lambda s: s.armed, "the vehicle to arm", sim_timeout)
 
     def set_param(self, name: str, value: float) -> None:
-        self.conn.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+        with self._sending:
+            self.conn.mav.param_set_send(self.dialect.system, self.dialect.component, name.encode(), float(value),
+                                         mavlink.MAV_PARAM_TYPE_REAL32)
 
     def upload_mission(self, items: Sequence, sim_timeout: float = 20.0) -> None:
         """Upload MISSION_ITEM_INT messages (pymavlink's mavwp items) by the mission protocol."""
         with self._cond:
             self._mission.clear()
-        self.conn.mav.mission_count_send(1, 1, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+        sysid, comp = self.dialect.system, self.dialect.component
+        with self._sending:
+            self.conn.mav.mission_count_send(sysid, comp, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
         sent = 0
         t_end = self.clock() + sim_timeout
         while True:
-            self.wait(lambda s: bool(self._mission), "ArduPilot's mission requests", max(0.1, t_end - self.clock()))
+            self.wait(lambda s: bool(self._mission), f"{self.who}'s mission requests", max(0.1, t_end - self.clock()))
             with self._cond:
                 m = self._mission.pop(0)
             if m.get_type() == "MISSION_ACK":
                 if m.type != mavlink.MAV_MISSION_ACCEPTED:
-                    raise LinkError(f"ArduPilot refused the mission: {mavlink.enums['MAV_MISSION_RESULT'][m.type].name}")
+                    raise LinkError(f"{self.who} refused the mission: {mavlink.enums['MAV_MISSION_RESULT'][m.type].name}"
+                                    + self._last_texts())
                 if sent < len(items):
-                    raise LinkError(f"ArduPilot ended the mission upload after {sent} of {len(items)} items")
+                    raise LinkError(f"{self.who} ended the mission upload after {sent} of {len(items)} items")
                 return
             i = m.seq
             if not 0 <= i < len(items):
-                raise LinkError(f"ArduPilot asked for mission item {i} of {len(items)}")
+                raise LinkError(f"{self.who} asked for mission item {i} of {len(items)}")
             it = items[i]
-            self.conn.mav.mission_item_int_send(1, 1, i, it.frame, it.command, 0 if i else 1, it.autocontinue,
-                                                it.param1, it.param2, it.param3, it.param4, int(it.x), int(it.y),
-                                                it.z, mavlink.MAV_MISSION_TYPE_MISSION)
+            with self._sending:
+                self.conn.mav.mission_item_int_send(sysid, comp, i, it.frame, it.command, 0 if i else 1, it.autocontinue,
+                                                    it.param1, it.param2, it.param3, it.param4, int(it.x), int(it.y),
+                                                    it.z, mavlink.MAV_MISSION_TYPE_MISSION)
             sent = max(sent, i + 1)
 
     def close(self) -> None:

@@ -13,7 +13,7 @@ import ctypes as C
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ import numpy as np
 from ..simulation import Unpacked
 from .core import RECORDED, Arrays, BridgeError, CoreConfig, Served, Wind, core_config, library
 from .mixer import Mixer
+from .sensors import Sensors
 
 D = C.c_double
 U64 = C.c_uint64
@@ -29,39 +30,6 @@ SENSORS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "pos_n
            "vel_n", "vel_e", "vel_d", "quat_w", "quat_x", "quat_y", "quat_z")
 N_CONTROLS = 16
 _RESULT = {0: Served.CHUNK_DONE, 1: Served.TIMEOUT, 2: Served.CLOSED, 3: Served.WALL, -1: Served.ERROR}
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """The sensor frame and its noise (docs/sitl-px4.md).  Rates: one HIL_SENSOR per ``rate`` Hz frame (PX4
-    answers at its IMU_INTEG_RATE, 250 Hz), HIL_GPS at ``gps_rate``, HIL_STATE_QUATERNION at ``state_rate``
-    (0: none).  Noise: white, per sample (standard deviations); the GPS position also wanders by a
-    first-order Gauss-Markov bias.  ``noise = False`` sets every deviation to 0 (the values then carry a
-    dither of 1e-6 of their scale: PX4 takes a value repeated exactly 100 times for a stuck sensor)."""
-
-    rate: float = 250.0
-    gps_rate: float = 10.0
-    state_rate: float = 50.0
-    noise: bool = True
-    seed: int = 0
-    accel: float = 0.1            # m/s^2 (PX4's Gazebo IMU: 6.4e-3 m/s^2/sqrt(Hz) at 250 Hz)
-    gyro: float = 0.0138          # rad/s (8.7e-4 rad/s/sqrt(Hz) at 250 Hz)
-    mag: float = 0.005            # gauss
-    baro: float = 1.0             # Pa
-    dpres: float = 1.0            # Pa (Gazebo's airspeed: 0.01 hPa)
-    gps_h: float = 0.05           # m, white
-    gps_v: float = 0.08           # m
-    gps_vel: float = 0.05         # m/s
-    gps_bias_h: float = 0.3       # m: the wander's stationary deviation
-    gps_bias_v: float = 0.5       # m
-    gps_bias_tau: float = 60.0    # s
-    eph: float = 0.5              # m: what HIL_GPS reports
-    epv: float = 0.8              # m
-
-    def quiet(self) -> "Sensors":
-        from dataclasses import replace
-
-        return replace(self, noise=False)
 
 
 @dataclass(frozen=True)
@@ -131,7 +99,7 @@ class Px4Status:
     locked: bool                  # PX4 answered a first time: lockstep
     waiting_time: float           # s: the simulated time of the HIL_SENSOR last sent
     inputs: tuple[float, float, float, float]
-    garbage: int                  # bytes that were not MAVLink, frames with a bad checksum
+    garbage: int                  # bytes that were not a message the bridge reads, frames with a bad checksum
     peer: str
 
 
@@ -200,7 +168,7 @@ class Px4Bridge:
                          s.encode_ns * 1e-9, s.send_ns * 1e-9, s.wait_ns * 1e-9, s.spin_hits, s.spin_misses,
                          s.spin_ns * 1e-9, tuple(s.controls), bool(s.mode & 128), bool(s.connected), bool(s.locked),
                          s.waiting_us * 1e-6 - self.dt if s.waiting_us else math.nan, tuple(s.inputs),
-                         s.skipped_bytes + s.bad_crc, s.peer.decode(errors="replace"))
+                         s.skipped_bytes + s.bad_crc + s.unknown, s.peer.decode(errors="replace"))
 
     def timeout_reason(self, timeout: float) -> str:
         """Why a serve() ended with Served.TIMEOUT: PX4 never connected, or did not answer a HIL_SENSOR."""
@@ -210,7 +178,7 @@ class Px4Bridge:
         what = (f"PX4 did not answer the HIL_SENSOR of t = {s.waiting_time:.3f} s within {timeout:g} s "
                 f"({s.packets} answers to {s.frames} frames")
         if s.garbage:
-            what += f"; {s.garbage} bytes or frames it sent were not MAVLink"
+            what += f"; {s.garbage} bytes it sent were not MAVLink messages the bridge reads"
         return what + ")"
 
     def close(self) -> None:

@@ -1,12 +1,13 @@
-"""One SITL session: the bridge answering ArduPilot in a thread, the rows it records with the phase
-of the flight, and the order in which everything starts and stops.
+"""One SITL session, for either autopilot: the bridge answering it in a thread, the rows it records with
+the phase of the flight, and the order in which everything starts and stops.
 
 The bridge thread serves chunks of ``CHUNK`` s of simulated time (the C loop runs with the GIL
 released); after each chunk it tags the chunk's rows with the flight phase read over MAVLink,
 hands them to the live viewer, and checks the flight (a crash ends the session).  The main thread
 talks MAVLink (flight.py) with waits bounded in simulated and wall time.  ``close()`` always runs:
-ArduPilot is stopped while the bridge keeps answering it (it ignores SIGTERM while it waits for a
-reply), then the bridge stops, then the socket and the FMU are freed.
+the autopilot is stopped while the bridge keeps answering it (ArduPilot ignores SIGTERM while it waits
+for a reply, PX4 needs simulated time to shut down), then the bridge stops, then the socket and the
+FMU are freed.
 """
 
 from __future__ import annotations
@@ -19,13 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..flight.phases import CODES
-from .bridge import RECORDED, Bridge, BridgeError, Served
+from .core import RECORDED, BridgeError, Served
 from .mavlink import VehicleState, mavlink
 
 CHUNK = 0.1              # s of simulated time per bridge call
 WALL_SLICE = 0.25        # s of wall time at most per bridge call (the thread stays responsive)
-# beside the FMU's outputs and inputs: the flight phase (flight/phases.py), ArduPilot's flight mode number and
-# the sequence number of its current mission item (-1: unknown)
+# beside the FMU's outputs and inputs: the flight phase (flight/phases.py), the autopilot's flight mode number
+# (ArduPilot's mode, PX4's custom_mode) and the sequence number of its current mission item (-1: unknown)
 RECORD_COLUMNS = ("time", *RECORDED, "phase", "ap_mode", "ap_mission_seq")
 CRASH_TILT_DEG = 60.0    # on the ground and the nose more than this far from vertical: a crash
 CRASH_SPEED = 4.0        # m/s: touching the ground faster than this: a crash
@@ -36,7 +37,7 @@ class SessionError(RuntimeError):
 
 
 def phase_of(state: VehicleState, commands: Sequence[int] = ()) -> int:
-    """The flight phase (flight/phases.py codes) of ArduPilot's state: disarmed or landed is ground; the
+    """The flight phase (flight/phases.py codes) of the autopilot's state: disarmed or landed is ground; the
     VTOL state gives transition, cruise (fixed wing), back-transition and hover, and hover while the
     mission's current item (``commands[seq]``) is a VTOL take-off or a VTOL landing is take-off or landing."""
     if not state.armed or state.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
@@ -89,13 +90,18 @@ def find_crash(rows: np.ndarray, ix: dict[str, int]) -> Crash | None:
 
 
 class Session:
-    """The bridge serving in a thread, recording; ``state`` gives the MAVLink state for the phase."""
+    """The bridge serving in a thread, recording; ``state`` gives the MAVLink state for the phase.
+    ``who``, ``waits_for``: the autopilot and what the bridge waits for from it (for the messages);
+    ``idle_reason(timeout)``: the bridge's own account of a timeout, if it has one (PX4's)."""
 
-    def __init__(self, bridge: Bridge, state: Callable[[], VehicleState | None],
+    def __init__(self, bridge, state: Callable[[], VehicleState | None],  # type: ignore[no-untyped-def]
                  on_rows: Callable[[np.ndarray], None] | None = None, packet_timeout: float = 10.0,
                  first_packet_timeout: float = 60.0, stop_on_crash: bool = True,
-                 commands: Sequence[int] = ()) -> None:
+                 commands: Sequence[int] = (), who: str = "ArduPilot", waits_for: str = "servo packet",
+                 idle_reason: Callable[[float], str | None] | None = None) -> None:
         self.bridge = bridge
+        self.who, self.waits_for = who, waits_for
+        self._idle_reason = idle_reason
         self.commands = tuple(commands)   # the mission's commands by sequence number (for the phase)
         self._state = state
         self.on_rows = on_rows
@@ -107,6 +113,7 @@ class Session:
         self.error: str | None = None
         self.crash: Crash | None = None
         self.restarts = 0
+        self.closed = False                      # the autopilot closed the connection (PX4)
         self.started_wall: float | None = None   # first packet
         self.idle = threading.Event()            # no packet for packet_timeout
         self._stop = threading.Event()
@@ -136,6 +143,10 @@ class Session:
                     self.chunks.clear()      # ArduPilot restarted: the flight starts again
                 if len(rows):
                     self._keep(rows)
+                if rc is Served.CLOSED:      # PX4 closed its connection: nothing more will come
+                    self.closed = True
+                    self.idle.set()
+                    return
                 if self.crash is not None and self.stop_on_crash:
                     return
         except BridgeError as e:
@@ -176,13 +187,22 @@ class Session:
         if self.crash is not None and self.stop_on_crash:
             raise SessionError(f"the vehicle crashed at t = {self.crash.time:.2f} s: it {self.crash.reason}")
 
+    def idle_message(self) -> str:
+        """Why the autopilot went silent (the connection closed, no packet for the timeout)."""
+        if self.closed:
+            return f"{self.who} closed its connection to the bridge"
+        wait = self.first_packet_timeout if self.bridge.status.packets == 0 else self.packet_timeout
+        told = self._idle_reason(wait) if self._idle_reason is not None else None
+        if told:
+            return told
+        return (f"{self.who} sent no {self.waits_for} for {wait:g} s"
+                + (" (none at all since it started)" if self.bridge.status.packets == 0 else ""))
+
     def guard(self) -> None:
-        """SessionError when the flight cannot go on: check(), and ArduPilot silent for the packet timeout."""
+        """SessionError when the flight cannot go on: check(), and the autopilot silent for the packet timeout."""
         self.check()
         if self.idle.is_set():
-            wait = self.first_packet_timeout if self.bridge.status.packets == 0 else self.packet_timeout
-            raise SessionError(f"ArduPilot sent no servo packet for {wait:g} s"
-                               + (" (none at all since it started)" if self.bridge.status.packets == 0 else ""))
+            raise SessionError(self.idle_message())
 
     def rows(self) -> np.ndarray:
         return np.concatenate(self.chunks) if self.chunks else np.zeros((0, len(RECORD_COLUMNS)))

@@ -1,7 +1,9 @@
-"""The figures of a SITL flight, from the rows the bridge recorded (session.RECORD_COLUMNS) and
-ArduPilot's status texts: take-off, transition and landing times, the largest horizontal drift in the
+"""The figures of a SITL flight, from the rows the bridge recorded (session.RECORD_COLUMNS) and the
+autopilot's status texts: take-off, transition and landing times, the largest horizontal drift in the
 VTOL take-off and landing, the cruise airspeed, the touchdown, the real-time factor, and whether the
-vehicle ended standing upright on its tail."""
+vehicle ended standing upright on its tail.  The same figures for either autopilot: where ArduPilot
+says when a transition is done ("Transition FW done") or the final descent starts ("Land final
+started"), its words are taken; without them (PX4 says neither) the phases and the height are."""
 
 from __future__ import annotations
 
@@ -63,6 +65,21 @@ def _text_time(texts: list[tuple[float, str]], needle: str, after: float) -> flo
 
 CRUISE_SETTLE = 5.0       # s: the cruise figures leave out the first seconds after the transition
 CLEAR_HEIGHT = 0.3        # m: a touchdown is the first contact after the contact points were this high
+DESCENT_HEIGHT = 6.0      # m above the take-off point: the final descent starts at its last downward crossing
+                          # (without the autopilot's word for it; ArduPilot's Q_LAND_FINAL_ALT default)
+
+
+def _phase_end(t: np.ndarray, phase: np.ndarray, code: int, start: float) -> float:
+    """The first instant after ``start`` when the phase is no longer ``code``."""
+    k = np.flatnonzero((t > start) & (phase != code))
+    return float(t[k[0]]) if k.size else math.nan
+
+
+def _descent_start(t: np.ndarray, height: np.ndarray, landing: float) -> float:
+    """The last instant before ``landing`` when the height crossed DESCENT_HEIGHT going down."""
+    before = t <= (landing if math.isfinite(landing) else t[-1])
+    k = np.flatnonzero(before[1:] & (height[:-1] >= DESCENT_HEIGHT) & (height[1:] < DESCENT_HEIGHT))
+    return float(t[k[-1] + 1]) if k.size else math.nan
 
 
 def circuit(rows: np.ndarray, ix: dict[str, int]) -> np.ndarray:
@@ -99,12 +116,18 @@ def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> 
     tr = np.flatnonzero(phase == CODES["transition"])
     tr_start = float(t[tr[0]]) if tr.size else nan
     tr_done = _text_time(texts, "Transition FW done", tr_start) if tr.size else nan
+    if tr.size and not math.isfinite(tr_done):
+        tr_done = _phase_end(t, phase, CODES["transition"], tr_start)
     bt = np.flatnonzero(phase == CODES["back-transition"])
     bt_start = float(t[bt[0]]) if bt.size else nan
     bt_done = _text_time(texts, "Transition VTOL done", bt_start) if bt.size else nan
+    if bt.size and not math.isfinite(bt_done):
+        bt_done = _phase_end(t, phase, CODES["back-transition"], bt_start)
     k0 = takeoff_k if takeoff_k >= 0 else 0   # home: where it took off from
     horiz = np.hypot(rows[:, ix["pos_n"]] - rows[k0, ix["pos_n"]], rows[:, ix["pos_e"]] - rows[k0, ix["pos_e"]])
     descend = _text_time(texts, "Land final started", 0.0)   # the vertical descent below Q_LAND_FINAL_ALT
+    if not math.isfinite(descend):
+        descend = _descent_start(t, rows[k0, ix["pos_d"]] - rows[:, ix["pos_d"]], landing)
     vtol = (phase == CODES["takeoff"]) & (t >= takeoff if takeoff == takeoff else False)
     if math.isfinite(descend):
         vtol |= (t >= descend) & (t <= (landing if math.isfinite(landing) else t[-1]))

@@ -1,0 +1,71 @@
+"""What a SITL run is given and what it returns (flight.py runs it; ardupilot_flight.py and px4_flight.py
+are the autopilots' sides of it)."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..files import atomic_write
+from .ardupilot import Home
+from .environment import Environment
+from .summary import Summary
+
+
+class SitlError(RuntimeError):
+    """A SITL run that cannot start or did not finish; the message says why."""
+
+
+def data_file(name: str) -> Path:
+    return Path(__file__).resolve().parent / "data" / name
+
+
+@dataclass
+class Config:
+    fmu: Path
+    loop_library: Path
+    autopilot: str = "ardupilot"             # ardupilot | px4
+    ardupilot: Path | None = None            # ArduPlane's binary (None: find_binary's search)
+    px4: Path | None = None                  # PX4's build (None: px4.find_build's search)
+    attach: bool = False                     # serve an autopilot started by the user
+    defaults: tuple[Path, ...] = ()          # the autopilot's parameter files (empty: the MAVion's)
+    mixer: Path | None = None
+    mission: Path | None = None              # an unattended flight of this mission file
+    out: Path | None = None                  # the result CSV; the autopilot's log beside it (.bin, .ulg)
+    environment: Environment = field(default_factory=Environment)
+    params: dict[str, float] = field(default_factory=dict)   # FMU parameter overrides
+    instance: int = 0
+    speedup: float = 100.0                   # ArduPilot's --speedup (PX4 runs in lockstep as fast as it goes)
+    home: Home = field(default_factory=Home)
+    record_rate: float = 100.0               # Hz
+    time_limit: float = 900.0                # s of simulated time for the whole mission
+    startup_timeout: float = 60.0            # s (wall) for the autopilot's first packet
+    packet_timeout: float = 10.0             # s (wall) without a packet: the autopilot stopped
+    ready_timeout: float = 180.0             # s (simulated) for the pre-arm checks
+    on_rows: Callable[[np.ndarray], None] | None = None
+    say: Callable[[str], None] = print
+
+
+@dataclass
+class Result:
+    rows: np.ndarray                          # RECORD_COLUMNS
+    summary: Summary | None
+    log: Path | None                          # the autopilot's log (.bin, .ulg), kept beside the CSV
+    texts: list[tuple[float, str]]
+    wall: float
+    error: str | None = None
+    bridge: object | None = None              # the bridge's counters at the end (packets, time per part)
+
+
+
+def keep_newest(files: list[Path], dest: Path) -> Path | None:
+    """The newest of ``files`` copied to ``dest`` atomically (None when there is none)."""
+    if not files:
+        return None
+    src = max(files, key=lambda p: p.stat().st_mtime)
+    atomic_write(dest, lambda tmp: shutil.copyfile(src, tmp))
+    return dest
