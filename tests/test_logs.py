@@ -379,7 +379,7 @@ def test_ulog_actuator_map_file_errors_are_named(tmp_path: Path) -> None:
     from tailsitter_fmu.logs.px4_mixer import default_map_text, load_actuator_map
 
     m = load_actuator_map(None)
-    assert m.motor == (1, 2) and m.omega_gain == (-850.0, 850.0) and m.delta_gain == (0.5, 0.5)
+    assert m.motor == (1, 2) and m.omega_gain == (-850.0, 850.0) and m.delta_gain == (-0.5, -0.5)   # trailing edge up for a positive command
     for old, new, msg in (("motor = 2", "motor = 1", "read the same output"), ("servo = 1", "servo = 9", "1..8"),
                           ("direction = 1", "direction = 2", "must be 1 or -1"),
                           ("omega_at_max = 850.0  #", "omega_at_max = -850.0  #", "> 0")):

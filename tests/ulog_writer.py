@@ -143,7 +143,8 @@ def tailsitter_samples(fw: Mapping[str, np.ndarray], t0_us: int, logged: np.ndar
                        rates: np.ndarray | None = None) -> tuple[dict[str, list[dict]], np.ndarray]:
     """(samples of TOPICS, the multicopter-frame quaternions) of a flight of the FMU (result columns
     ``fw``) as a PX4 tail sitter logs it: the attitude in its multicopter frame, the rates and
-    accelerations too, normalised actuator commands (motor 1 left, servo 1 left), the VTOL state from
+    accelerations too, normalised actuator commands (motor 1 left, servo 1 left, a positive servo command
+    trailing edge up: PX4's convention, the model's delta < 0), the VTOL state from
     the phases, timestamps ``t0_us`` + the flight's time.  ``logged``: the rows written (default
     all: a row left out is a sample lost); ``attitude_every``: the attitude and the position in every
     k-th written row only; ``rates``: (n, 3) body rates for vehicle_angular_velocity (default p, q, r)."""
@@ -158,7 +159,7 @@ def tailsitter_samples(fw: Mapping[str, np.ndarray], t0_us: int, logged: np.ndar
     motors = np.full((n, 12), np.nan)
     motors[:, 0], motors[:, 1] = fw["omega1"] / -850.0, fw["omega2"] / 850.0
     servos = np.zeros((n, 8))
-    servos[:, 0], servos[:, 1] = fw["delta1"] / 0.5, fw["delta2"] / 0.5
+    servos[:, 0], servos[:, 1] = fw["delta1"] / -0.5, fw["delta2"] / -0.5
     samples: dict[str, list[dict]] = {t.name: [] for t in TOPICS}
     for j, i in enumerate(rows):
         t = int(ts[i])
