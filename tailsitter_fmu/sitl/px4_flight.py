@@ -55,6 +55,7 @@ class Px4Autopilot:
 
     # --- before anything starts -------------------------------------------------------------------------
     def prepare(self, cfg: Config) -> None:
+        self.frame_rate = cfg.environment.sensors.rate
         if not 0 <= cfg.instance <= MAX_INSTANCE:
             raise SitlError(f"instance {cfg.instance} must be within 0 to {MAX_INSTANCE} (ports 4560 + N, 14540 + N, "
                             "18570 + N, ...)")
