@@ -4,8 +4,8 @@ Topics (instance 0 of each): ``vehicle_attitude`` (``q``: FRD body -> NED, Hamil
 ``vehicle_local_position`` (``x y z``, ``vx vy vz``: NED from the EKF2 origin),
 ``vehicle_angular_velocity`` (``xyz``, rad/s; else ``sensor_combined.gyro_rad``) whose samples are
 the time base, ``sensor_combined.accelerometer_m_s2`` (specific force; else ``vehicle_acceleration``),
-``actuator_motors`` and ``actuator_servos`` (normalised; else ``actuator_outputs``, PWM) through the
-actuator map (px4_mixer.py), ``vehicle_status`` (``arming_state``, ``nav_state`` -> column ``mode``,
+``actuator_motors`` (relative thrust, turned into the motors' signals by the log's THR_MDL_FAC) and
+``actuator_servos`` (normalised; else ``actuator_outputs``, PWM) through the actuator map (px4_mixer.py), ``vehicle_status`` (``arming_state``, ``nav_state`` -> column ``mode``,
 ``vehicle_type``, ``in_transition_mode``, ``in_transition_to_fw``, ``is_vtol_tailsitter``),
 optionally ``airspeed_validated.true_airspeed_m_s`` and ``vehicle_land_detected.landed``.
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from ..flight.phases import CODES
 from .common import FloatArray, LogError, LogInfo, Series, assemble, median_rate, quat_mul
-from .px4_mixer import MOTORS, SERVOS, ActuatorMap
+from .px4_mixer import MOTORS, SERVOS, ActuatorMap, motor_signal
 
 # q_y(+90 deg): the fixed-wing axes of a tail sitter in its multicopter frame
 Q_MC_FW = np.array([math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
@@ -121,10 +121,10 @@ def phases(armed: np.ndarray, landed: np.ndarray, nav: np.ndarray, vtype: np.nda
     return out
 
 
-def _actuators(log: _Log, amap: ActuatorMap) -> Series:
+def _actuators(log: _Log, amap: ActuatorMap, thrust_factor: float) -> Series:
     mot, srv = log.get("actuator_motors"), log.get("actuator_servos")
     if mot is not None and srv is not None:
-        m = _vec(mot, "control", MOTORS)
+        m = motor_signal(_vec(mot, "control", MOTORS), thrust_factor)   # relative thrust -> the motor's signal
         s = _vec(srv, "control", SERVOS)
         tm, ts = _t(mot), _t(srv)
         # one time line: the servos' values at the motors' times (linear; both at the allocator's rate)
@@ -188,7 +188,7 @@ def read_ulg(path: str | Path, amap: ActuatorMap) -> tuple[dict[str, FloatArray]
         w, a = _to_fw(w), _to_fw(a)
     rates = Series("body rates", t_rate, {"p": w[:, 0], "q": w[:, 1], "r": w[:, 2]})
     accel = Series("specific force", t_acc, {"accel_x": a[:, 0], "accel_y": a[:, 1], "accel_z": a[:, 2]})
-    act = _actuators(log, amap)
+    act = _actuators(log, amap, params.get("THR_MDL_FAC", 0.0))
     continuous = {"rates": rates, "accel": accel, "nav": nav, "act": act}
     air = log.get("airspeed_validated")
     if air is not None and "true_airspeed_m_s" in air:

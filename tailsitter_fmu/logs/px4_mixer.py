@@ -8,8 +8,12 @@ them (the map file, tailsitter_fmu/logs/data/px4-mavion.toml for the MAVion)::
     [delta1]  servo = 1, deflection = 0.5, sign = 1             # delta = sign * deflection * control
     [pwm]     mixer = "builtin"                                 # actuator_outputs (PWM) through a SITL mixer
 
-A command outside its range (motors below 0 or above 1, servos beyond +-1, by more than 1e-6) is
-refused, naming it; so is a NaN servo command.  Logs without actuator_motors/actuator_servos (PX4
+``actuator_motors`` holds each motor's relative thrust; PX4's output driver turns it into the motor's
+signal by its thrust model, ``thrust = f signal^2 + (1 - f) signal`` with f = ``THR_MDL_FAC``
+(src/lib/mixer_module/functions/FunctionMotors.hpp, updateValues): :func:`motor_signal` does the same
+with the log's own THR_MDL_FAC before the map, which is linear in the signal (a propeller's speed is
+what its ESC's signal sets).  A command outside its range (motors below 0 or above 1, servos beyond +-1,
+by more than 1e-6) is refused, naming it; so is a NaN servo command.  Logs without actuator_motors/actuator_servos (PX4
 before control allocation) carry PWM in ``actuator_outputs.output[16]``: those go through the
 ``[pwm]`` mixer (the ArduPilot bridge's format, tailsitter_fmu/sitl/mixer.py).
 """
@@ -32,6 +36,20 @@ SERVOS = 8    # actuator_servos.control
 TOLERANCE = 1e-6
 _KEYS = {"omega1": {"motor", "omega_at_max", "direction"}, "omega2": {"motor", "omega_at_max", "direction"},
          "delta1": {"servo", "deflection", "sign"}, "delta2": {"servo", "deflection", "sign"}}
+
+
+def motor_signal(thrust: np.ndarray, thrust_factor: float) -> np.ndarray:
+    """The motors' signals of their relative thrusts (actuator_motors.control) under PX4's thrust model
+    ``thrust = f signal^2 + (1 - f) signal`` (FunctionMotors.hpp: the positive root; f = THR_MDL_FAC,
+    0 < f <= 1; f = 0: the signal is the thrust).  NaN (a stopped motor) stays NaN."""
+    c = np.asarray(thrust, dtype=float)
+    f = float(thrust_factor)
+    if not 0.0 < f <= 1.0:
+        return c.copy()
+    b = 1.0 - f
+    with np.errstate(invalid="ignore"):
+        return np.where(c > 0.0, -b / (2 * f) + np.sqrt(b * b / (4 * f * f) + np.clip(c, 0.0, None) / f),
+                        np.where(c < 0.0, b / (2 * f) - np.sqrt(b * b / (4 * f * f) - np.clip(c, None, 0.0) / f), c))
 
 
 @dataclass(frozen=True)
