@@ -98,6 +98,8 @@ typedef struct {
     uint64_t seed;
     int sysid, compid;            /* of the bridge's messages */
     int spin_us;                  /* waiting for PX4's answer: spin this long on non-blocking reads first */
+    int null_model;               /* benchmarks only (bench/sitl_px4_bench.py): no FMU step, the vehicle stands
+                                     still (the cheapest backend there is: PX4's own limit) */
 } TspConfig;
 
 typedef struct {
@@ -584,6 +586,10 @@ LOOP_EXPORT Px4 *tsp_open(const TspConfig *cfg, char *err, size_t err_len) {
         tsp_close(b);
         return NULL;
     }
+    if (cfg->null_model) {   /* standing on its tail: +g along the nose, at rest */
+        memset(b->core.y, 0, 12 * sizeof b->core.y[0]);
+        b->core.y[3] = 9.81;
+    }
 #ifdef _WIN32
     WSADATA wsa;
     if (WSAStartup(MAKEWORD(2, 2), &wsa) != 0) {
@@ -646,7 +652,9 @@ LOOP_EXPORT int tsp_serve(Px4 *b, double t_until, double timeout_s, double wall_
         t0 = core_now_ns();
         if (b->st.locked && (rc = mix(b)) != 0) break;
         uint64_t f0 = b->core.fmu_ns;
-        if (core_step(&b->core, b->cfg.dt)) {   /* (its reason is in st.error) */
+        if (b->cfg.null_model) {
+            b->core.t += b->cfg.dt;
+        } else if (core_step(&b->core, b->cfg.dt)) {   /* (its reason is in st.error) */
             rc = TSP_ERROR;
             break;
         }

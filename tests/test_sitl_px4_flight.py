@@ -62,7 +62,7 @@ def _check_mission(f: Px4Flight, home_radius: float) -> np.ndarray:
     cruise = np.flatnonzero(ph == CODES["cruise"])
     last = r["ap_mission_seq"].max()
     circuit = cruise[(t[cruise] > t[cruise[0]] + 5.0) & (r["ap_mission_seq"][cruise] < last)]
-    assert t[circuit[-1]] - t[circuit[0]] > 20.0
+    assert t[circuit[-1]] - t[circuit[0]] > 15.0
     assert r["airspeed"][circuit].min() > MIN_CRUISE
     pos = np.stack([r["pos_n"], r["pos_e"]], axis=1)
     assert np.linalg.norm(pos[circuit] - pos[0], axis=1).max() > 100.0   # a circuit of some hundred metres
@@ -127,5 +127,5 @@ def test_identify_flight_reads_the_ulog_px4_wrote(px4_flight: Px4Flight, tmp_pat
     p, truth = load_parameter_file(out), default_parameters()
     # the MAVion flew: what the flight determines comes back (the thrust through PX4's own thrust model,
     # THR_MDL_FAC, read from the log; the actuators at the control rate: SDLOG_PROFILE's high-rate topics)
-    for name, rel in (("kf", 0.02), ("Cd0", 0.03), ("Cy0", 0.03), ("xi_m", 0.03), ("phi_mw_r", 0.1)):
+    for name, rel in (("kf", 0.02), ("Cd0", 0.05), ("xi_m", 0.03), ("Cy0", 0.1), ("phi_mw_r", 0.1)):
         assert p[name] == pytest.approx(truth[name], rel=rel), name

@@ -51,7 +51,7 @@ class TspConfig(C.Structure):
         ("accel_sd", D), ("gyro_sd", D), ("mag_sd", D), ("baro_sd", D), ("dpres_sd", D),
         ("gps_sd_h", D), ("gps_sd_v", D), ("gps_vel_sd", D),
         ("gps_bias_sd_h", D), ("gps_bias_sd_v", D), ("gps_bias_tau", D), ("eph", D), ("epv", D),
-        ("seed", U64), ("sysid", C.c_int), ("compid", C.c_int), ("spin_us", C.c_int),
+        ("seed", U64), ("sysid", C.c_int), ("compid", C.c_int), ("spin_us", C.c_int), ("null_model", C.c_int),
     ]
 
 
@@ -113,7 +113,7 @@ class Px4Bridge:
                  mag_ned: tuple[float, float, float], port: int = 4560, address: str = "127.0.0.1",
                  home: Home = Home(), sensors: Sensors = Sensors(), record_every: int = 2, chunk_rows: int = 4096,
                  sysid: int = 1, compid: int = 200, spin_us: int = 0, pace: float | None = None,
-                 epoch: float | None = None) -> None:
+                 epoch: float | None = None, null_model: bool = False) -> None:
         self._lib = library(loop_library, "tsp_open", _setup)
         self.mixer = mixer
         self.sensors = sensors
@@ -141,6 +141,7 @@ class Px4Bridge:
         cfg.eph, cfg.epv = s.eph, s.epv
         cfg.seed = int(s.seed) & (2 ** 64 - 1)
         cfg.sysid, cfg.compid, cfg.spin_us = int(sysid), int(compid), int(spin_us)
+        cfg.null_model = int(bool(null_model))   # (benchmarks: no FMU step, the vehicle standing still)
         self._cfg = cfg
         err = C.create_string_buffer(768)
         self._h = self._lib.tsp_open(C.byref(cfg), err, len(err))

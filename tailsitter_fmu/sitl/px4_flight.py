@@ -23,6 +23,7 @@ from .session import Session
 DEFAULT_PARAMS = "mavion-px4.params"
 DEFAULT_MISSION = "circuit.plan"
 MESSAGE_RATE = 10.0   # Hz (simulated) of HEARTBEAT, EXTENDED_SYS_STATE and MISSION_CURRENT: the phase of the rows
+START_PATIENCE = 20.0   # s (simulated): how long a refused mission start is asked again
 
 
 def _custom(main: int, sub: int = 0) -> int:
@@ -133,7 +134,18 @@ class Px4Autopilot:
                   cfg.ready_timeout)
         link.upload_mission(items)
         cfg.say(f"t = {session.t:6.1f} s: mission of {len(items)} items uploaded; mission mode, arming")
-        link.command(mavlink.MAV_CMD_MISSION_START, (0, len(items) - 1), "the mission start (MAV_CMD_MISSION_START)")
+        # PX4 checks an uploaded mission's feasibility after it has acknowledged it, and its arming checks may
+        # still be settling: a refusal is asked again, once a simulated second, for START_PATIENCE s
+        deadline = session.t + START_PATIENCE
+        while True:
+            try:
+                link.command(mavlink.MAV_CMD_MISSION_START, (0, len(items) - 1),
+                             "the mission start (MAV_CMD_MISSION_START)")
+                break
+            except LinkError as e:
+                if session.t > deadline or "refused" not in str(e):
+                    raise
+                link.wait(lambda s: False, "a second", 1.0, quiet=True)
         link.wait(lambda s: s.armed, "the vehicle to arm", 10.0)
 
     def serve(self, cfg: Config, session: Session) -> tuple[Link | None, Callable[[], None]]:
