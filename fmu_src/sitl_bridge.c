@@ -24,7 +24,8 @@
  * ArduPilot's body axes (x nose, y right wing, z belly) are the FMU's b1 b2 b3 and its quaternion
  * (q1 = scalar, body to NED) is the FMU's Hamilton quaternion: no conversion (docs/sitl.md).
  *
- * Nothing is allocated per packet; every wait is bounded (tss_serve's timeout and wall limit). */
+ * Nothing is allocated per packet; every wait is bounded (tss_serve's timeout and wall limit); the wait for the
+ * next packet may spin first (TssConfig.spin_us, next_packet). */
 #if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
 #define _POSIX_C_SOURCE 200809L
 #endif
@@ -45,6 +46,7 @@ typedef int socklen_t_;
 #else
 #include <arpa/inet.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
@@ -84,6 +86,10 @@ typedef struct {
     const char *address; int port;
     /* recording: every rec_every-th frame, the n_rec values rec_vr (after time) into rec, rec_capacity rows */
     size_t n_rec; const unsigned *rec_vr; double *rec; size_t rec_capacity; int rec_every;
+    /* waiting for a packet: spin on non-blocking reads for up to spin_us before blocking in poll (0: block at
+     * once; POSIX only).  A thread still running when its packet arrives needs no wake-up through the scheduler
+     * (on a virtual machine whose idle cores halt, a wake-up costs tens of us: bench/README.md) */
+    int spin_us;
 } TssConfig;
 
 typedef struct {
@@ -93,6 +99,9 @@ typedef struct {
     uint64_t packets, steps, repeats, restarts;
     uint64_t busy_ns;             /* time spent serving packets (received -> reply sent) */
     uint64_t fmu_ns, json_ns, send_ns;   /* ... of which: the FMU (set, step, get), the JSON, sendto */
+    uint64_t spin_hits;           /* packets read while spinning (cfg.spin_us) */
+    uint64_t spin_misses;         /* ... the spin ran out and the wait went on in poll */
+    uint64_t spin_ns;             /* time spent spinning (a core's time the spin costs) */
     size_t rec_rows;              /* rows recorded by the last tss_serve call */
     uint16_t pwm[32];             /* of the last packet */
     int n_pwm;
@@ -409,12 +418,43 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
         tss_close(b);
         return NULL;
     }
+#ifndef _WIN32
+    /* reads never block (the spin of next_packet); the waiting is poll's */
+    int flags = fcntl(b->sock, F_GETFL, 0);
+    if (flags < 0 || fcntl(b->sock, F_SETFL, flags | O_NONBLOCK) != 0) {
+        snprintf(err, err_len, "cannot make the UDP socket non-blocking: %s", strerror(errno));
+        tss_close(b);
+        return NULL;
+    }
+#endif
     return b;
 }
 
 /* Waits for the next packet and reads it into buf: 0 with its size in *n, or
- * TSS_TIMEOUT (nothing for timeout_s), TSS_WALL (wall_end, when not 0, passed), TSS_ERROR. */
+ * TSS_TIMEOUT (nothing for timeout_s), TSS_WALL (wall_end, when not 0, passed), TSS_ERROR.
+ * The socket is non-blocking (POSIX): with cfg.spin_us > 0 it first tries to read for up to spin_us
+ * (counted in st.spin_*), then waits in poll as without it. */
 static int next_packet(Bridge *b, unsigned char *buf, size_t size, double timeout_s, uint64_t wall_end, int *n) {
+#ifndef _WIN32
+    if (b->cfg.spin_us > 0) {
+        uint64_t t0 = now_ns(), t = t0, spin_end = t0 + (uint64_t)b->cfg.spin_us * 1000u;
+        if (wall_end && spin_end > wall_end) spin_end = wall_end;
+        do {
+            b->peer_len = (socklen_t_)sizeof b->peer;
+            *n = (int)recvfrom(b->sock, (char *)buf, size, 0, (struct sockaddr *)&b->peer, &b->peer_len);
+            if (*n >= 0) {
+                b->st.spin_hits++;
+                b->st.spin_ns += now_ns() - t0;
+                return 0;
+            }
+            if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
+                return fail(b, "receiving a servo packet failed: %s", strerror(errno));
+            t = now_ns();
+        } while (t < spin_end);
+        b->st.spin_misses++;
+        b->st.spin_ns += t - t0;
+    }
+#endif
     for (;;) {
         uint64_t t0 = now_ns();
         if (wall_end && t0 >= wall_end) return TSS_WALL;
@@ -434,6 +474,9 @@ static int next_packet(Bridge *b, unsigned char *buf, size_t size, double timeou
         if (ready == 0) return wall_end && now_ns() >= wall_end ? TSS_WALL : TSS_TIMEOUT;
         b->peer_len = (socklen_t_)sizeof b->peer;
         *n = (int)recvfrom(b->sock, (char *)buf, size, 0, (struct sockaddr *)&b->peer, &b->peer_len);
+#ifndef _WIN32
+        if (*n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;   /* (non-blocking) */
+#endif
         if (*n < 0) return fail(b, "receiving a servo packet failed");
         return 0;
     }

@@ -47,9 +47,10 @@ def standing(**extra: float) -> dict[str, float]:
     return s
 
 
-def make(unpacked, loop_lib: Path, start: dict[str, float], k: int = 0, wind: Wind | None = None) -> tuple[Bridge, Peer]:
+def make(unpacked, loop_lib: Path, start: dict[str, float], k: int = 0, wind: Wind | None = None,
+         spin_us: int = 0) -> tuple[Bridge, Peer]:
     b = Bridge(unpacked, loop_lib, load_mixer(), start, wind or Wind.calm(), port=port(k), record_every=1,
-               chunk_rows=256)
+               chunk_rows=256, spin_us=spin_us)
     return b, Peer(port(k))
 
 
@@ -185,6 +186,38 @@ def test_a_frame_count_going_back_restarts_the_fmu(unpacked, loop_lib) -> None:
     assert f["timestamp"] == pytest.approx(DT, abs=1e-9)      # one step from a fresh start
     assert f["position"][2] == pytest.approx(-100.0, abs=1e-5)
     assert rows[0, 0] == pytest.approx(DT)
+
+
+def test_spinning_for_the_next_packet_serves_the_same_flight_and_counts_its_cost(unpacked, loop_lib) -> None:
+    """The spin changes how the bridge waits, not what it answers: the replies and rows of 120 frames of a
+    thrusting vehicle are those of the blocking bridge, bit for bit; every wait is a spin hit or miss, and
+    a spin that runs out goes on waiting in poll until the timeout."""
+    pwm = (1400, 1600, 1700, 1750)
+    out = {}
+    for spin in (0, 500):
+        b, peer = make(unpacked, loop_lib, standing(), spin_us=spin)
+        try:
+            out[spin] = frames(b, peer, pwm, 120, chunk=20)
+            st = b.status
+            t0 = time.monotonic()
+            rc, _ = b.serve(b.status.t + DT, timeout=0.3)
+            waited = time.monotonic() - t0
+        finally:
+            b.close(), peer.close()
+        assert rc is Served.TIMEOUT and waited >= 0.29
+        if spin:
+            assert st.spin_hits + st.spin_misses >= 120 and st.spin_hits >= 100   # (queued ahead: read at once)
+            assert b.status.spin_misses == st.spin_misses + 1 and b.status.spin_s >= st.spin_s + 450e-6
+        else:
+            assert st.spin_hits == st.spin_misses == 0 and st.spin_s == 0.0
+    assert out[0][0] == out[500][0]
+    np.testing.assert_array_equal(out[0][1], out[500][1])
+
+
+@pytest.mark.parametrize("spin", [-1, 100_001, 2.5, True])
+def test_a_bad_spin_is_refused_by_name(unpacked, loop_lib, spin) -> None:
+    with pytest.raises(BridgeError, match="spin_us"):
+        make(unpacked, loop_lib, standing(), spin_us=spin)
 
 
 def test_32_channel_packets_are_served(unpacked, loop_lib) -> None:

@@ -58,6 +58,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="wall seconds for ArduPilot to connect and send its first packet (default 60)")
     a.add_argument("--packet-timeout", type=float, default=10.0, metavar="S",
                    help="wall seconds without a servo packet before the run stops (default 10)")
+    a.add_argument("--cpu", default="auto", metavar="auto|off|N",
+                   help="ArduPlane and the bridge's thread on one core, so that no idle core must wake for each "
+                   "packet: auto (default) a core no other flight holds, N that core, off where the scheduler puts "
+                   "them (docs/sitl.md, Speed)")
+    a.add_argument("--spin", type=int, default=0, metavar="US",
+                   help="the bridge reads without blocking for up to US microseconds before it sleeps for the next "
+                   "packet (default 0: off; costs CPU, see docs/sitl.md, Speed)")
     a.add_argument("--export", metavar="DIR", help="write the shipped mavion.parm, mavion-mixer.toml and "
                    "circuit.waypoints into DIR (for your own sim_vehicle.py) and exit")
     live = a.add_argument_group("live view")
@@ -67,6 +74,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     live.add_argument("--port", type=int, default=8080, help="viewer port (default 8080)")
     live.add_argument("--host", default="127.0.0.1", help="viewer interface (default 127.0.0.1)")
     return p
+
+
+def _cpu(text: str) -> int | str | None:
+    """--cpu: "auto", "off" (None) or a core number."""
+    t = text.strip().lower()
+    if t in ("auto", "off"):
+        return None if t == "off" else "auto"
+    try:
+        return int(t)
+    except ValueError:
+        raise UserError(f"--cpu {text!r}: give auto, off or a core number") from None
 
 
 def _export(directory: str) -> int:
@@ -168,7 +186,8 @@ def run(args: argparse.Namespace) -> int:
                  mixer=Path(args.mixer) if args.mixer else None, mission=Path(mission) if mission else None,
                  out=out, environment=env, params=params, instance=args.instance, speedup=speedup,
                  home=_home(args.home), record_rate=args.record_rate, time_limit=args.time_limit,
-                 startup_timeout=args.startup_timeout, packet_timeout=args.packet_timeout)
+                 startup_timeout=args.startup_timeout, packet_timeout=args.packet_timeout, spin_us=args.spin,
+                 cpu=_cpu(args.cpu))
     live = None
     try:
         start = start_values(cfg)

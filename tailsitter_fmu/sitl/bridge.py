@@ -30,6 +30,7 @@ SENSORS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "pos_n
 BRIDGE_INPUTS = ("omega1", "omega2", "delta1", "delta2", "wind_n", "wind_e", "wind_d")
 # what a flight records: every output and input of the FMU (the columns of a result CSV)
 RECORDED = tuple(OUTPUTS) + tuple(INPUTS)
+MAX_SPIN_US = 100_000   # a spin longer than 0.1 s per packet is a busy loop, not a wait
 
 
 class BridgeError(RuntimeError):
@@ -62,7 +63,7 @@ class TssConfig(C.Structure):
         ("n_wind", C.c_size_t), ("wind_dt", D), ("wind", C.POINTER(D)),
         ("address", C.c_char_p), ("port", C.c_int),
         ("n_rec", C.c_size_t), ("rec_vr", C.POINTER(U)), ("rec", C.POINTER(D)), ("rec_capacity", C.c_size_t),
-        ("rec_every", C.c_int),
+        ("rec_every", C.c_int), ("spin_us", C.c_int),
     ]
 
 
@@ -73,7 +74,7 @@ class TssStatus(C.Structure):
         ("t", D), ("frame_rate", D), ("frame_count", C.c_uint32),
         ("packets", C.c_uint64), ("steps", C.c_uint64), ("repeats", C.c_uint64), ("restarts", C.c_uint64),
         ("busy_ns", C.c_uint64), ("fmu_ns", C.c_uint64), ("json_ns", C.c_uint64), ("send_ns", C.c_uint64),
-        ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
+        ("spin_hits", C.c_uint64), ("spin_misses", C.c_uint64), ("spin_ns", C.c_uint64), ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
         ("inputs", D * 4), ("peer", C.c_char * 64), ("error", C.c_char * 768),
     ]
 
@@ -123,6 +124,9 @@ class Status:
     fmu_s: float                  #   the FMU (set the inputs, step, get the sensors)
     json_s: float                 #   writing the JSON line
     send_s: float                 #   sendto
+    spin_hits: int                # packets read while spinning (spin_us > 0)
+    spin_misses: int              # waits where the spin ran out and the bridge blocked
+    spin_s: float                 # time spent spinning (what the spin costs of a core)
     pwm: tuple[int, ...]
     inputs: tuple[float, float, float, float]
     peer: str
@@ -131,11 +135,13 @@ class Status:
 class Bridge:
     """One bridge: the FMU instantiated with ``start`` values, a UDP socket on ``address:port``.
 
-    ``record_every``: a row of every output and input (:data:`RECORDED`) each that many frames."""
+    ``record_every``: a row of every output and input (:data:`RECORDED`) each that many frames.
+    ``spin_us``: wait for each packet by reading without blocking for up to that many microseconds before
+    blocking (0: block at once; POSIX only): docs/sitl.md, Speed."""
 
     def __init__(self, fmu: Unpacked, loop_library: Path, mixer: Mixer, start: Mapping[str, float],
                  wind: Wind, port: int = 9002, address: str = "127.0.0.1", record_every: int = 12,
-                 chunk_rows: int = 4096) -> None:
+                 chunk_rows: int = 4096, spin_us: int = 0) -> None:
         from ..flight.masters import binary
 
         self._lib = _library(loop_library)
@@ -166,6 +172,9 @@ class Bridge:
         cfg.n_rec, cfg.rec_vr = len(RECORDED), self._u([vr[k] for k in RECORDED])
         cfg.rec, cfg.rec_capacity = self.rows.ctypes.data_as(C.POINTER(D)), chunk_rows
         cfg.rec_every = max(1, int(record_every))
+        if isinstance(spin_us, bool) or not isinstance(spin_us, int) or not 0 <= spin_us <= MAX_SPIN_US:
+            raise BridgeError(f"spin_us = {spin_us!r} must be an integer from 0 to {MAX_SPIN_US} (microseconds)")
+        cfg.spin_us = spin_us
         self._cfg = cfg
         err = C.create_string_buffer(768)
         self._h = self._lib.tss_open(C.byref(cfg), err, len(err))
@@ -200,7 +209,8 @@ class Bridge:
     def status(self) -> Status:
         s = self._st
         return Status(s.t, s.frame_rate, s.frame_count, s.packets, s.steps, s.repeats, s.restarts, s.busy_ns * 1e-9,
-                      s.fmu_ns * 1e-9, s.json_ns * 1e-9, s.send_ns * 1e-9, tuple(s.pwm[: s.n_pwm]), tuple(s.inputs),
+                      s.fmu_ns * 1e-9, s.json_ns * 1e-9, s.send_ns * 1e-9, s.spin_hits, s.spin_misses,
+                      s.spin_ns * 1e-9, tuple(s.pwm[: s.n_pwm]), tuple(s.inputs),
                       s.peer.decode(errors="replace"))
 
     def close(self) -> None:

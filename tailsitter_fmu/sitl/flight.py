@@ -25,9 +25,10 @@ from ..files import atomic_write, check_writable
 from ..parameters import check as check_parameters
 from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
+from . import affinity
 from . import mission as missions
 from .ardupilot import ArduPilot, ArduPilotError, Home, find_binary, ports
-from .bridge import Bridge, Status
+from .bridge import MAX_SPIN_US, Bridge, Status
 from .environment import Environment, wind_table
 from .instances import TCP, UDP, port_free
 from .mavlink import Link, LinkError, VehicleState, mavlink
@@ -69,6 +70,9 @@ class Config:
     ready_timeout: float = 180.0             # s (simulated) for the pre-arm checks
     on_rows: Callable[[np.ndarray], None] | None = None
     say: Callable[[str], None] = print
+    spin_us: int = 0                         # us the bridge spins for each packet before it blocks (bench/README.md)
+    cpu: int | str | None = "auto"           # ArduPilot and the bridge's thread on one core (affinity.py): "auto" a
+                                             # free core claimed for the flight, N that core, None not pinned
 
 
 @dataclass
@@ -138,6 +142,11 @@ def prepare(cfg: Config) -> tuple[Path | None, list, Mixer, dict[str, float]]:
         check_outputs(cfg.out, [cfg.mission, cfg.mixer, cfg.fmu, *cfg.defaults])
     if not 0 <= cfg.instance <= 100:
         raise SitlError(f"instance {cfg.instance} must be within 0 to 100 (ports 5760 + 10 N, 9002 + 10 N)")
+    if cfg.cpu is not None and cfg.cpu != "auto" and (isinstance(cfg.cpu, bool) or cfg.cpu not in affinity.cores()):
+        allowed = ", ".join(map(str, affinity.cores())) or "pinning is not available here"
+        raise SitlError(f"cpu {cfg.cpu!r} is not a core this process may run on (cores: {allowed})")
+    if isinstance(cfg.spin_us, bool) or not isinstance(cfg.spin_us, int) or not 0 <= cfg.spin_us <= MAX_SPIN_US:
+        raise SitlError(f"spin = {cfg.spin_us!r} us must be an integer from 0 to {MAX_SPIN_US}")
     tcp, udp = ports(cfg.instance)
     if not port_free(udp, UDP):
         raise SitlError(f"UDP port {udp} (the JSON physics port of instance {cfg.instance}) is in use: another "
@@ -237,19 +246,29 @@ def run(cfg: Config) -> Result:
     flight_wall = math.nan
     monitor: _Monitor | None = None
     bridge_status: Status | None = None
+    core: affinity.Claim | None = None
+    cpu: int | None = None
     try:
         every = max(1, int(round(1200.0 / cfg.record_rate)))
-        bridge = Bridge(u, cfg.loop_library, mixer, start, wind_table(cfg.environment), port=udp, record_every=every)
+        bridge = Bridge(u, cfg.loop_library, mixer, start, wind_table(cfg.environment), port=udp, record_every=every,
+                        spin_us=cfg.spin_us)
         state_ref: list[VehicleState | None] = [None]
         session = Session(bridge, lambda: state_ref[0], cfg.on_rows, packet_timeout=cfg.packet_timeout,
                           first_packet_timeout=cfg.startup_timeout, commands=[it.command for it in items])
         if not cfg.attach:
             parms = cfg.defaults or (data_file(DEFAULT_PARM),)
             ap = ArduPilot(binary, work, tuple(Path(p).resolve() for p in parms), cfg.instance, cfg.speedup, cfg.home)
+            if cfg.cpu == "auto":
+                core = affinity.claim_core()
+            cpu = core.number if core is not None else cfg.cpu if isinstance(cfg.cpu, int) else None
             ap.start()
+            if cpu is not None and ap.proc is not None:
+                affinity.pin_process(ap.proc.pid, cpu)
             say(f"ArduPlane SITL {binary} started (instance {cfg.instance}: MAVLink tcp:127.0.0.1:{tcp}, "
                 f"JSON physics udp:{udp})")
         session.start()
+        if cpu is not None and session.thread_id is not None:
+            affinity.pin_thread(session.thread_id, cpu)
         alive = ap.alive if ap is not None else (lambda: True)
 
         if items:
@@ -293,6 +312,8 @@ def run(cfg: Config) -> Result:
             bridge_status = bridge.status
             bridge.close()
         u.close()
+        if core is not None:
+            core.release()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
         if cfg.out is not None and ap is not None:
             log = _keep_log(work, cfg.out.with_suffix(".bin"))

@@ -166,6 +166,11 @@ class Session:
         return self.bridge.status.t
 
     @property
+    def thread_id(self) -> int | None:
+        """The native id of the bridge's thread (once started; for pinning it to a core)."""
+        return self._thread.native_id
+
+    @property
     def running(self) -> bool:
         return self._thread.is_alive()
 

@@ -153,6 +153,16 @@ int main(int argc, char **argv) {
     /* the wall limit and the timeout */
     EXPECT(tss_serve(b, 1e9, 5.0, 0.05, &st) == TSS_WALL, "wall limit");
     EXPECT(tss_serve(b, 1e9, 0.05, 0.0, &st) == TSS_TIMEOUT, "timeout");
+    /* spinning before it blocks: queued packets are read by the spin, an empty socket runs the spin out and the
+     * wait goes on in poll (the timeout and the wall limit as without it) */
+    b->cfg.spin_us = 200;
+    uint64_t steps = st.steps;
+    EXPECT(exchange(b, s, &to, 3, 10, hover, &st, reply, sizeof reply) == 10, "served while spinning");
+    EXPECT(st.steps == steps + 10 && st.spin_hits == 10 && st.spin_misses == 0, "10 packets caught spinning");
+    EXPECT(tss_serve(b, 1e9, 0.05, 0.0, &st) == TSS_TIMEOUT && st.spin_misses == 1, "spin, then the timeout");
+    EXPECT(st.spin_ns >= 200000u, "the spin's time counted");
+    EXPECT(tss_serve(b, 1e9, 5.0, 0.05, &st) == TSS_WALL, "spin, then the wall limit");
+    b->cfg.spin_us = 0;
     close(s);
     tss_close(b);
     tss_close(NULL);
