@@ -86,3 +86,28 @@ def test_journal_lock_is_exclusive(tmp_path: Path) -> None:
         assert not try_lock(b)
     with open(p, "a+b") as c:
         assert try_lock(c)  # released on close
+
+
+def test_result_csv_is_fmpy_s_text_character_for_character(tmp_path: Path) -> None:
+    """write_result writes column-wise for speed, and the file is what FMPy's write_csv writes: the quoted
+    header, every value as str of its numpy scalar (doubles of every magnitude, nan, +-inf, -0.0, the smallest
+    subnormal, float32, integers and booleans), and the numbers read back exactly."""
+    from fmpy.util import write_csv
+
+    from tailsitter_fmu.simulation import read_result, write_result
+
+    rng = np.random.default_rng(7)
+    n = 2000
+    r = np.empty(n, dtype=[("time", float), ("a", float), ("b", np.float32), ("i", np.int32), ("ok", bool)])
+    r["time"] = np.arange(n) * 0.01
+    r["a"] = rng.normal(size=n) * 10.0 ** rng.integers(-300, 300, n)
+    r["a"][:8] = [np.nan, np.inf, -np.inf, -0.0, 0.0, 1e16, 1e-300, 5e-324]
+    r["b"] = rng.normal(size=n)
+    r["i"] = rng.integers(-1000, 1000, n)
+    r["ok"] = rng.integers(0, 2, n).astype(bool)
+    write_csv(str(tmp_path / "fmpy.csv"), r)
+    write_result(r, tmp_path / "ours.csv")
+    assert (tmp_path / "ours.csv").read_text() == (tmp_path / "fmpy.csv").read_text()
+    write_result(r[["time", "a", "b", "i"]], tmp_path / "numbers.csv")   # (FMPy's reader takes no booleans)
+    back = read_result(tmp_path / "numbers.csv")
+    np.testing.assert_array_equal(back["a"], r["a"])

@@ -24,7 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--connect-timeout", type=float, default=15.0, metavar="SECONDS",
                    help="how long to try to reach --scheduler (default 15)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="workers of the local cluster (default 2; 0 = run in this process)")
+                   help="workers of the local cluster (default 2; a sitl study: one per core; 0 = run in this process)")
     p.add_argument("--fmu", metavar="PATH", help="the FMU (default dist/TailSitter.fmu, built if missing)")
     p.add_argument("--controller-fmu", metavar="PATH",
                    help="the controller FMU scenario runs fly through (default dist/TailSitterController.fmu; "
@@ -32,7 +32,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--resume", action="store_true", help="require a journal in DIR and continue it")
     p.add_argument("--retry-failed", action="store_true", help="also redo the runs the journal has as failed")
     p.add_argument("--keep-trajectories", action="store_true",
-                   help="save each run's trajectory as DIR/runs/<id>.csv (fmu and scenario kinds)")
+                   help="save each run's trajectory as DIR/runs/<id>.csv (fmu and scenario kinds; sitl: every "
+                        "flight's CSV and ArduPilot's log, not only the failures')")
     p.add_argument("--limit", type=int, metavar="N", help="run at most N of the pending runs")
     p.add_argument("--dry-run", action="store_true", help="validate and print the plan; run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -47,9 +48,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--connect-timeout {args.connect_timeout} must be > 0")
     if args.scheduler and args.workers is not None:
         raise UserError("--workers applies to the local cluster; with --scheduler the cluster's workers are used")
-    if args.workers is None:
-        args.workers = 2
-    if args.workers < 0:
+
+    if args.workers is not None and args.workers < 0:
         raise UserError(f"--workers {args.workers} must be >= 0")
     if args.limit is not None and args.limit < 0:
         raise UserError(f"--limit {args.limit} must be >= 0")
@@ -57,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         study = load_study(args.study)
     except StudyError as e:
         raise UserError(str(e)) from None
+    if args.workers is None:   # a sitl study: one autopilot per core
+        args.workers = study.kind_impl.default_workers or 2
     if args.dry_run:
         plan = study.plan()
         print(f"study {study.name} ({study.kind}): {len(plan)} runs; varied: {', '.join(study.varied) or 'nothing'}; "
@@ -67,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  ... {len(plan) - 10} more")
         return 0
     if args.keep_trajectories and not study.kind_impl.trajectories:
-        raise UserError(f"--keep-trajectories: a {study.kind} study has no trajectories (fmu and scenario kinds do)")
+        raise UserError(f"--keep-trajectories: a {study.kind} study has no trajectories (fmu, scenario and sitl kinds "
+                        "do)")
     where = args.scheduler or ("this process" if args.workers == 0 else f"a local cluster of {args.workers} workers")
     print(f"study {study.name} ({study.kind}): {study.n_runs} runs on {where}", file=sys.stderr)
     try:

@@ -95,6 +95,27 @@ def bound_ports(instance: int) -> list[tuple[int, int]]:
             (JSON_PORT + k, UDP)]
 
 
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent():  # type: ignore[no-untyped-def]
+    """Linux: a function for Popen's preexec_fn that makes the child get SIGKILL when the thread that started
+    it ends (prctl PR_SET_PDEATHSIG): ArduPlane, which ignores SIGTERM while it waits for a reply and would wait
+    for one forever, never outlives a process that was killed (a campaign's Dask worker, a killed command).
+    None elsewhere (and where libc is not glibc's libc.so.6).  libc is looked up here, in the parent: the child
+    only makes the call."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+    return lambda: prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+
 @dataclass
 class ArduPilot:
     """One ArduPlane SITL process (start it with :meth:`start`; always :meth:`stop` it)."""
@@ -130,7 +151,8 @@ class ArduPilot:
         out = open(self.console, "wb")
         try:
             self.proc = subprocess.Popen(self.command(), cwd=self.workdir, stdin=subprocess.DEVNULL, stdout=out,
-                                         stderr=subprocess.STDOUT, start_new_session=sys.platform != "win32")
+                                         stderr=subprocess.STDOUT, start_new_session=sys.platform != "win32",
+                                         preexec_fn=_die_with_parent())
         except OSError as e:
             raise ArduPilotError(f"cannot start {self.binary}: {e.strerror}") from None
         finally:

@@ -58,6 +58,7 @@ class Config:
     mixer: Path | None = None
     mission: Path | None = None              # an unattended flight of this waypoint file
     out: Path | None = None                  # the result CSV; ArduPilot's log beside it (.bin)
+    log: Path | None = None                  # without out: ArduPilot's log copied here (no CSV written)
     environment: Environment = field(default_factory=Environment)
     params: dict[str, float] = field(default_factory=dict)   # FMU parameter overrides
     instance: int = 0
@@ -84,6 +85,7 @@ class Result:
     wall: float
     error: str | None = None
     bridge: Status | None = None              # the bridge's counters at the end (packets, time per part)
+    cpu: int | None = None                    # the core ArduPilot and the bridge were pinned to (None: not pinned)
 
 
 def standing_heading(env: Environment) -> float:
@@ -315,8 +317,9 @@ def run(cfg: Config) -> Result:
         if core is not None:
             core.release()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
-        if cfg.out is not None and ap is not None:
-            log = _keep_log(work, cfg.out.with_suffix(".bin"))
+        log_dest = cfg.out.with_suffix(".bin") if cfg.out is not None else cfg.log
+        if log_dest is not None and ap is not None:
+            log = _keep_log(work, log_dest)
         shutil.rmtree(work, ignore_errors=True)
     texts = link.state.texts if link is not None else []
     if error is None and session is not None and session.crash is not None:
@@ -327,7 +330,7 @@ def run(cfg: Config) -> Result:
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
-    return Result(rows, summary, log, texts, wall, error, bridge_status)
+    return Result(rows, summary, log, texts, wall, error, bridge_status, cpu)
 
 
 def _why(e: Exception, ap: ArduPilot | None, session: Session | None) -> str:

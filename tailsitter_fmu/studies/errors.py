@@ -19,7 +19,12 @@ class StudyError(ValueError):
 
 
 class RunFailed(RuntimeError):
-    """Raised inside a run for an outcome that is a failure of that run (recorded, not fatal)."""
+    """Raised inside a run for an outcome that is a failure of that run (recorded, not fatal); ``files``:
+    what the run keeps all the same (suffix -> bytes, as Outcome.files: a failed flight's CSV and log)."""
+
+    def __init__(self, message: str, files: dict[str, bytes] | None = None) -> None:
+        super().__init__(message)
+        self.files = dict(files or {})
 
 
 def suggest(word: str, options: Sequence[str]) -> str:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .errors import Err, RunFailed, suggest
+from .kind import Kind, Outcome
 from .task import Task
 
 
@@ -84,56 +85,6 @@ class ScenarioSpec:
 
 
 SCENARIO_DESIGNS = ("nominal", "perturbed")
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """What one computation returns: its figures, optionally the trajectory, and NaN reasons."""
-
-    figures: dict[str, float]
-    trajectory: np.ndarray | None = None
-    reasons: dict[str, str] = field(default_factory=dict)
-
-
-class Kind:
-    """A kind of computation: its spec type, figures, variable inputs, validation and evaluation."""
-
-    name: str = ""
-    spec_type: type = object
-    figures: dict[str, str] = {}
-    default_figures: tuple[str, ...] = ()
-    needs_fmu: bool = False
-    trajectories: bool = False
-
-    def needs_controller(self, spec: Any) -> bool:
-        """Does a run fly through the controller FMU (which the sweep then ships to the workers)?"""
-        return False
-
-    def inputs(self, spec: Any) -> dict[str, float]:
-        """Numeric settings of the computation that a [vary] entry may name (beside parameters)."""
-        return {}
-
-    def with_inputs(self, spec: Any, values: Mapping[str, float]) -> Any:
-        return replace(spec, **values) if values else spec
-
-    def integer_inputs(self) -> frozenset[str]:
-        """Settings that take integers only (a grid of them, never a distribution)."""
-        return frozenset()
-
-    def check_input(self, spec: Any, name: str, value: float) -> str | None:
-        """Why ``value`` is not acceptable for the setting ``name`` (None if it is)."""
-        return None
-
-    def available_figures(self, spec: Any) -> dict[str, str]:
-        return self.figures
-
-    def validate(self, spec: Any, overrides: Mapping[str, float], err: Err) -> None:
-        """Check the computation on the nominal vehicle; raise StudyError via ``err``."""
-
-    def evaluate(self, task: Task, fmu: Any, controller: Any = None) -> Outcome:
-        """Run one task (``fmu``: an Unpacked FMU for kinds that need one, else None; ``controller``:
-        the Unpacked controller FMU for kinds that need it)."""
-        raise NotImplementedError
 
 
 class TrimKind(Kind):
@@ -356,7 +307,7 @@ class ScenarioKind(Kind):
     def with_inputs(self, spec: ScenarioSpec, values: Mapping[str, float]) -> ScenarioSpec:
         return replace(spec, settings={**spec.settings, **values}) if values else spec
 
-    def integer_inputs(self) -> frozenset[str]:
+    def integer_inputs(self, spec: Any = None) -> frozenset[str]:
         return frozenset({"turbulence.seed"})
 
     def check_input(self, spec: ScenarioSpec, name: str, value: float) -> str | None:
@@ -436,3 +387,7 @@ class ScenarioKind(Kind):
 
 
 KINDS: dict[str, Kind] = {"trim": TrimKind(), "fmu": FmuKind(), "scenario": ScenarioKind()}
+
+from .sitl_kind import SitlKind  # noqa: E402  (it builds on Kind and Outcome above)
+
+KINDS["sitl"] = SitlKind()

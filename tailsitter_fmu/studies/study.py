@@ -9,7 +9,7 @@ File format (docs/sweeps.md)::
 
     [study]
     name = "cg_vs_elevon"
-    kind = "trim"                    # trim | fmu | scenario
+    kind = "trim"                    # trim | fmu | scenario | sitl
     figures = ["peak_delta_deg", "max_speed"]   # default: the kind's default set
     seed = 1                         # random draws (Generator(SeedSequence([seed, hash(name)])))
     samples = 100                    # number of random draws (only with a dist)
@@ -26,6 +26,7 @@ File format (docs/sweeps.md)::
     grid = [-0.03, -0.02, -0.01]     # or grid = {low = -0.03, high = -0.01, n = 5}; values = [...]
     [vary.mass]
     dist = "uniform"                 # normal (mean, std) | uniform (low, high) | lognormal (mean, std)
+                                     # | integers (low, high: each integer from low to high equally likely)
     low = 0.8
     high = 1.2
     relative = true                  # numbers are factors of the nominal value: +-20 %
@@ -56,7 +57,7 @@ from .kinds import KINDS, FmuSpec, Kind, Outcome, ScenarioSpec, TrimSpec
 from .task import Task
 
 FORMAT_VERSION = 1
-DISTRIBUTIONS = ("normal", "uniform", "lognormal")
+DISTRIBUTIONS = ("normal", "uniform", "lognormal", "integers")
 MAX_RUNS = 1_000_000
 INTEGER_PARAMETERS = tuple(n for n in PARAMETERS if BY_NAME[n].type == "Integer")
 
@@ -128,13 +129,18 @@ class Vary:
     def lognormal(cls, name: str, std: float, mean: float | None = None, relative: bool = False) -> "Vary":
         return cls(name, dist="lognormal", mean=mean, std=std, relative=relative)
 
+    @classmethod
+    def integers(cls, name: str, low: int, high: int) -> "Vary":
+        """Each integer from ``low`` to ``high`` (both included) equally likely: seeds, replicates."""
+        return cls(name, dist="integers", low=low, high=high)
+
     @property
     def is_grid(self) -> bool:
         return self.dist is None
 
     def centre(self, base: float) -> float:
         """The nominal value of this quantity (a grid's values are all checked separately)."""
-        if self.dist == "uniform":
+        if self.dist in ("uniform", "integers"):
             c = 0.5 * (self.low + self.high)
         elif self.dist in ("normal", "lognormal"):
             c = self.mean if self.mean is not None else (1.0 if self.relative else base)
@@ -151,6 +157,8 @@ class Vary:
         mean = self.mean if self.mean is not None else (1.0 if self.relative else base)
         if self.dist == "normal":
             x = rng.normal(mean, self.std, n)
+        elif self.dist == "integers":
+            return rng.integers(int(self.low), int(self.high), n, endpoint=True).astype(float)
         elif self.dist == "uniform":
             x = rng.uniform(self.low, self.high, n)
         else:  # lognormal with the given mean and std of the variable itself
@@ -232,7 +240,18 @@ class Study:
             return float(self.nominal()[name])
         if name in DERIVED:
             return 0.0
-        return float(self.kind_impl.inputs(self.computation)[name])
+        inputs = self.kind_impl.inputs(self.computation)
+        if name in inputs:
+            return float(inputs[name])
+        base = self.kind_impl.base_value(self.computation, name)   # an open name (a sitl study's ap.NAME)
+        return math.nan if base is None else float(base)
+
+    def is_input(self, name: str) -> bool:
+        """Is ``name`` a setting of the computation (not a parameter or a derived quantity)?"""
+        if _is_parameter(name) or name in DERIVED:
+            return False
+        impl = self.kind_impl
+        return name in impl.inputs(self.computation) or impl.accepts(self.computation, name)
 
     def parameter_overrides(self, values: Mapping[str, float], nominal: Mapping[str, float] | None = None
                             ) -> dict[str, float]:
@@ -279,6 +298,9 @@ class Study:
         for k, v in self.parameters.items():
             self._check_parameter_name(k, err, "parameters", k)
             _finite(v, err, "parameters", k)
+            why = impl.refuses_parameter(k)
+            if why:
+                raise err(f"{k!r}: {why}", "parameters", k)
         nominal = self.nominal()
         try:
             check(nominal)
@@ -306,7 +328,10 @@ class Study:
             if v.name in self.parameters:
                 raise err(f"{v.name!r} is both fixed in [parameters] and varied", *path)
             is_param = _is_parameter(v.name) or v.name in DERIVED
-            if not is_param and v.name not in inputs:
+            why = impl.refuses_parameter(v.name) if is_param else None
+            if why:
+                raise err(f"{v.name!r}: {why}", *path)
+            if not is_param and v.name not in inputs and not impl.accepts(self.computation, v.name):
                 options = list(PARAMETERS) + list(DERIVED) + list(inputs)
                 what = f"parameter or {self.kind} setting" if inputs else "parameter"
                 raise err(f"unknown {what} {v.name!r}{suggest(v.name, options)}", *path)
@@ -341,6 +366,9 @@ class Study:
         if v.relative not in (True, False):
             raise err(f"relative = {v.relative!r} must be true or false", *path, "relative")
         base = self.base_value(v.name)
+        if v.relative and math.isnan(base):
+            raise err(f"relative = true, but {v.name!r} has no nominal value here (give absolute numbers)", *path,
+                      "relative")
         if v.relative and base == 0.0:
             raise err(f"relative = true, but the nominal value of {v.name!r} is 0 (use absolute numbers)",
                       *path, "relative")
@@ -354,7 +382,7 @@ class Study:
             if len(set(v.values)) != len(v.values):
                 dup = next(x for x in v.values if list(v.values).count(x) > 1)
                 raise err(f"value {dup!r} appears twice in the grid", *path, "grid")
-            integer = v.name in INTEGER_PARAMETERS or v.name in self.kind_impl.integer_inputs()
+            integer = v.name in INTEGER_PARAMETERS or v.name in self.kind_impl.integer_inputs(self.computation)
             what = "parameter" if v.name in INTEGER_PARAMETERS else "setting"
             if integer:
                 for x in v.points(base):
@@ -366,12 +394,34 @@ class Study:
                     if problem:
                         raise err(f"{v.name} = {x!r}: {problem}", *path, "grid")
             return
-        if v.name in INTEGER_PARAMETERS or v.name in self.kind_impl.integer_inputs():
-            what = "parameter" if v.name in INTEGER_PARAMETERS else "setting"
-            raise err(f"{v.name!r} is an integer {what}: use a grid, not a distribution", *path, "dist")
         if v.dist not in DISTRIBUTIONS:
             raise err(f"unknown distribution {v.dist!r}{suggest(str(v.dist), DISTRIBUTIONS)}; "
                       f"distributions: {', '.join(DISTRIBUTIONS)}", *path, "dist")
+        if v.dist != "integers" and (v.name in INTEGER_PARAMETERS
+                                     or v.name in self.kind_impl.integer_inputs(self.computation)):
+            what = "parameter" if v.name in INTEGER_PARAMETERS else "setting"
+            raise err(f"{v.name!r} is an integer {what}: use a grid or dist = \"integers\", not {v.dist!r}", *path,
+                      "dist")
+        if v.dist == "integers":
+            if v.relative:
+                raise err("dist = \"integers\" takes absolute numbers (relative = false)", *path, "relative")
+            for k in ("low", "high"):
+                x = getattr(v, k)
+                if x is None:
+                    raise err(f"dist = \"integers\" needs {k}", *path)
+                if x != int(x):
+                    raise err(f"{k} = {x!r} must be an integer for dist = \"integers\"", *path, k)
+            if not v.low <= v.high:
+                raise err(f"low = {v.low!r} must be <= high = {v.high!r}", *path, "low")
+            for k in ("mean", "std"):
+                if getattr(v, k) is not None:
+                    raise err(f"{k} does not apply to dist = \"integers\" (it takes low, high)", *path, k)
+            if not is_param:
+                for x in (v.low, v.high):   # the ends of the range are values the computation accepts
+                    problem = self.kind_impl.check_input(self.computation, v.name, float(x))
+                    if problem:
+                        raise err(f"{v.name} = {x!r}: {problem}", *path, "low" if x == v.low else "high")
+            return
         need = {"normal": ("std",), "uniform": ("low", "high"), "lognormal": ("std",)}[v.dist]
         allowed = {"normal": ("mean", "std"), "uniform": ("low", "high"), "lognormal": ("mean", "std")}[v.dist]
         for k in ("mean", "std", "low", "high"):
@@ -451,7 +501,7 @@ class Study:
 
     def tasks(self, runs: Sequence[Run], keep_trajectories: bool = False) -> list[Task]:
         impl = self.kind_impl
-        inputs = set(impl.inputs(self.computation)) - set(PARAMETERS) - set(DERIVED)
+        inputs = {n for n in self.varied if self.is_input(n)}
         out = []
         fixed = self.nominal_overrides()
         nominal = self.nominal()
@@ -609,6 +659,10 @@ def _computation(kind: str, data: object, err: Err, source: str | None) -> Any:
         raise err(f"[{kind}] must be a table", kind)
     if kind == "scenario":
         return _scenario_spec(data, err, source)
+    if kind == "sitl":
+        from .sitl_kind import parse_spec
+
+        return parse_spec(data, err, source)
     names = [f.name for f in fields(impl.spec_type)]
     kwargs: dict[str, Any] = {}
     for k, v in data.items():

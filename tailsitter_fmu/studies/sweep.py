@@ -15,7 +15,9 @@ Results directory::
     summary.png    the success rate with its interval; Monte Carlo: rate and figures against each
                    varied quantity; heat maps (2-D grids), lines (1-D grids)
     runs/<id>.csv  with keep_trajectories (fmu and scenario kinds): each run's trajectory in FMPy's
-                   CSV layout, for ``python -m viewer``
+                   CSV layout, for ``python -m viewer``; a sitl study keeps every failed flight's CSV and
+                   ArduPilot's log (runs/<id>.csv, runs/<id>.bin), and every flight's with keep_trajectories
+    campaign.md, campaign.png  a sitl study's summary (studies/sitl_report.py)
 """
 
 from __future__ import annotations
@@ -147,18 +149,22 @@ class RunRecord:
     pid: int = 0
     extractions: int = 0
     elapsed: float = 0.0
+    note: str | None = None  # a kind's line of text about the run (a sitl flight: how it crashed)
 
     def to_json(self) -> str:
-        return json.dumps({"id": self.id, "index": self.index, "status": self.status, "values": self.values,
-                           "figures": self.figures, "error": self.error, "worker": self.worker, "pid": self.pid,
-                           "extractions": self.extractions, "elapsed_s": self.elapsed}, allow_nan=False)
+        d = {"id": self.id, "index": self.index, "status": self.status, "values": self.values,
+             "figures": self.figures, "error": self.error, "worker": self.worker, "pid": self.pid,
+             "extractions": self.extractions, "elapsed_s": self.elapsed}
+        if self.note is not None:
+            d["note"] = self.note
+        return json.dumps(d, allow_nan=False)
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunRecord":
         return cls(id=d["id"], index=int(d["index"]), status=d["status"], values=dict(d["values"]),
                    figures=dict(d.get("figures") or {}), error=d.get("error"), worker=d.get("worker", ""),
                    pid=int(d.get("pid", 0)), extractions=int(d.get("extractions", 0)),
-                   elapsed=float(d.get("elapsed_s", 0.0)))
+                   elapsed=float(d.get("elapsed_s", 0.0)), note=d.get("note"))
 
 
 def _finite_or_none(x: Any) -> float | None:
@@ -177,16 +183,18 @@ def execute(task: Task, blob: FmuBlob | None = None) -> dict:
     t0 = time.perf_counter()
     impl = KINDS[task.kind]
     out: dict[str, Any] = {"id": task.id, "index": task.index, "figures": {f: None for f in task.figures},
-                           "error": None, "trajectory": None}
+                           "error": None, "trajectory": None, "note": None, "files": {}}
     try:
         fmu = worker_fmu(blob) if impl.needs_fmu else None
         if blob is not None and blob.controller is not None and impl.needs_controller(task.spec):
             res = impl.evaluate(task, fmu, worker_fmu(blob.controller, count=False))
         else:
             res = impl.evaluate(task, fmu)
+        out["note"], out["files"] = res.note, dict(res.files)
         figs = {f: res.figures.get(f, float("nan")) for f in task.figures}
         missing = [f for f in task.figures if f not in res.figures]
-        bad = [f for f, v in figs.items() if not (isinstance(v, float) and math.isfinite(v))]
+        bad = [f for f, v in figs.items() if not (isinstance(v, float) and math.isfinite(v))
+               and not (f in impl.optional_figures and (v is None or (isinstance(v, float) and math.isnan(v))))]
         out["figures"] = {f: _finite_or_none(v) for f, v in figs.items()}
         if missing:
             raise RunFailed(f"figure(s) {', '.join(missing)} not reported by the {task.kind} computation")
@@ -197,6 +205,7 @@ def execute(task: Task, blob: FmuBlob | None = None) -> dict:
         out["trajectory"] = res.trajectory
     except Exception as e:  # noqa: BLE001 - every failure of a run is recorded with its message
         out["status"] = "failed"
+        out["files"] = dict(getattr(e, "files", None) or out.get("files") or {})
         out["error"] = str(e) if isinstance(e, RunFailed) else f"{type(e).__name__}: {e}"
     out.update(worker=_worker_name(), pid=os.getpid(), extractions=_EXTRACTIONS,
                elapsed=time.perf_counter() - t0)
@@ -235,7 +244,7 @@ def run_serial(study: Study, fmu: str | Path | None = None, runs: Sequence | Non
 def _record(d: dict, values: dict[str, float]) -> RunRecord:
     return RunRecord(id=d["id"], index=d["index"], status=d["status"], values=values, figures=d["figures"],
                      error=d["error"], worker=d["worker"], pid=d["pid"], extractions=d["extractions"],
-                     elapsed=d["elapsed"])
+                     elapsed=d["elapsed"], note=d.get("note"))
 
 
 def default_fmu(name: str = "TailSitter") -> Path:
@@ -432,7 +441,7 @@ def _run_dask(client: Any, tasks: Sequence[Task], blob: FmuBlob | None, fingerpr
                 d = fut.result()
             except Exception as e:  # the worker died, or the task could not be deserialised
                 d = {"id": t.id, "index": t.index, "status": "failed", "figures": {f: None for f in t.figures},
-                     "trajectory": None,
+                     "trajectory": None, "note": None, "files": {},
                      "error": f"task error on the cluster: {type(e).__name__}: {e}", "worker": "", "pid": 0,
                      "extractions": 0, "elapsed": 0.0}
             fut.release()
@@ -483,7 +492,8 @@ def results_columns(study: Study) -> list[str]:
     cols = ["index", "id", "status"]
     if study.is_random:
         cols.append("sample")
-    return cols + list(study.varied) + list(study.figures) + ["error", "elapsed_s", "worker"]
+    notes = ["note"] if study.kind_impl.notes else []
+    return cols + list(study.varied) + list(study.figures) + notes + ["error", "elapsed_s", "worker"]
 
 
 def results_rows(study: Study, records: Sequence[RunRecord], samples: dict[str, int | None]) -> list[dict]:
@@ -496,7 +506,8 @@ def results_rows(study: Study, records: Sequence[RunRecord], samples: dict[str, 
             row[k] = r.values.get(k)
         for f in study.figures:
             row[f] = r.figures.get(f)
-        row.update(error=r.error, elapsed_s=r.elapsed if r.status != "pending" else None, worker=r.worker)
+        row.update(note=r.note, error=r.error, elapsed_s=r.elapsed if r.status != "pending" else None,
+                   worker=r.worker)
         rows.append(row)
     return rows
 
@@ -606,7 +617,7 @@ def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = Non
             pending = pending[:limit]
         tasks = study.tasks(pending, keep_trajectories)
         values = {r.id: r.values for r in plan}
-        if keep_trajectories and impl.trajectories:
+        if (keep_trajectories and impl.trajectories) or impl.notes:
             (out / RUNS_DIR).mkdir(exist_ok=True)
         executed = 0
         bar = _bar(len(tasks), study.name, progress)
@@ -623,6 +634,8 @@ def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = Non
                         from ..simulation import write_result
 
                         write_result(traj, out / RUNS_DIR / f"{d['id']}.csv")
+                    for suffix, data in (d.pop("files", None) or {}).items():   # before the journal line
+                        _write_bytes(out / RUNS_DIR / f"{d['id']}{suffix}", data)
                     journal.append(_record(d, values[d["id"]]))
                     executed += 1
                     if bar is not None:
@@ -641,6 +654,12 @@ def run_study(study: Study, out_dir: str | Path, *, fmu: str | Path | None = Non
     return SweepResult(study, out, records, executed, reused, time.perf_counter() - t_start, files)
 
 
+def _write_bytes(path: Path, data: bytes) -> None:
+    from ..files import atomic_write
+
+    atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
+
+
 def write_outputs(study: Study, out: Path, records: Sequence[RunRecord], samples: dict[str, int | None],
                   plot: bool = True) -> dict[str, Path]:
     rows = results_rows(study, records, samples)
@@ -655,6 +674,10 @@ def write_outputs(study: Study, out: Path, records: Sequence[RunRecord], samples
         files["summary"] = out / SUMMARY_PNG
     if (out / RUNS_DIR).is_dir():
         files["runs"] = out / RUNS_DIR
+    if study.kind == "sitl":
+        from .sitl_report import write_report
+
+        files.update(write_report(study, out, records, plot=plot))
     return files
 
 
@@ -676,19 +699,23 @@ def summary_text(res: SweepResult, max_failures: int = 5) -> str:
     from .rates import success_rate
 
     lines.append("  " + success_rate(res.records, s.figures).text())
+    if s.kind == "sitl":
+        from .sitl_report import report_lines
+
+        lines += ["  " + ln for ln in report_lines(s, res.records, res.out_dir)[1:]]   # (the rate is above)
     ok = [r for r in res.records if r.status == "ok"]
     for f in s.figures:
         v = [r.figures[f] for r in ok if r.figures.get(f) is not None]
         if v:
             lines.append(f"  {f}: min {min(v):.6g}, mean {sum(v) / len(v):.6g}, max {max(v):.6g}")
-    failed = [r for r in res.records if r.status == "failed"]
+    failed = [r for r in res.records if r.status == "failed"] if s.kind != "sitl" else []   # (listed above)
     for r in failed[:max_failures]:
         desc = ", ".join(f"{k} = {x:.6g}" for k, x in r.values.items())
         lines.append(f"  failed {r.id} ({desc}): {r.error}")
     if len(failed) > max_failures:
         lines.append(f"  ... and {len(failed) - max_failures} more failed runs (see {res.files['csv']})")
     lines.append("wrote " + ", ".join(str(p) for k, p in res.files.items() if k != "runs"))
-    if "runs" in res.files:
+    if "runs" in res.files and s.kind != "sitl":
         some = next((r.id for r in res.records if (res.files["runs"] / f"{r.id}.csv").exists()), "<id>")
         lines.append(f"trajectories in {res.files['runs']}/; open one with: python -m viewer "
                      f"{res.files['runs'] / (some + '.csv')}")
