@@ -81,6 +81,13 @@ def _common(a: argparse.ArgumentParser, autopilot: str, log: str) -> None:
                    help=f"wall seconds for {who} to connect and answer a first time (default 60)")
     a.add_argument("--packet-timeout", type=float, default=10.0, metavar="S",
                    help=f"wall seconds without an answer from {who} before the run stops (default 10)")
+    a.add_argument("--cpu", default="auto", metavar="auto|off|N",
+                   help=f"{who} and the bridge's thread on one core, so that no idle core must wake for each "
+                   "frame: auto (default) a core no other flight holds, N that core, off where the scheduler puts "
+                   f"them (docs/{'sitl' if autopilot == 'ardupilot' else 'sitl-px4'}.md, Speed)")
+    a.add_argument("--spin", type=int, default=0, metavar="US",
+                   help="the bridge reads without blocking for up to US microseconds before it sleeps for the next "
+                   "packet (default 0: off; costs CPU, see docs/sitl.md, Speed)")
     a.add_argument("--export", metavar="DIR", help=f"write the shipped {', '.join(SHIPPED_FILES[autopilot])} into DIR "
                    f"(for a {who} you start yourself) and exit")
     live = a.add_argument_group("live view")
@@ -89,6 +96,17 @@ def _common(a: argparse.ArgumentParser, autopilot: str, log: str) -> None:
                       "flight's (leave --live out in scripts)")
     live.add_argument("--port", type=int, default=8080, help="viewer port (default 8080)")
     live.add_argument("--host", default="127.0.0.1", help="viewer interface (default 127.0.0.1)")
+
+
+def _cpu(text: str) -> int | str | None:
+    """--cpu: "auto", "off" (None) or a core number."""
+    t = text.strip().lower()
+    if t in ("auto", "off"):
+        return None if t == "off" else "auto"
+    try:
+        return int(t)
+    except ValueError:
+        raise UserError(f"--cpu {text!r}: give auto, off or a core number") from None
 
 
 def _export(directory: str, autopilot: str) -> int:
@@ -196,7 +214,8 @@ def run(args: argparse.Namespace) -> int:
                  mixer=Path(args.mixer) if args.mixer else None, mission=Path(mission) if mission else None,
                  out=out, environment=env, params=params, instance=args.instance, speedup=speedup,
                  home=_home(args.home), record_rate=args.record_rate, time_limit=args.time_limit,
-                 startup_timeout=args.startup_timeout, packet_timeout=args.packet_timeout)
+                 startup_timeout=args.startup_timeout, packet_timeout=args.packet_timeout, spin_us=args.spin,
+                 cpu=_cpu(args.cpu))
     live = None
     try:
         start = start_values(cfg)

@@ -19,6 +19,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .process import die_with_parent
+
 ENV_BINARY = "TAILSITTER_ARDUPLANE"  # the user's ArduPlane SITL binary, when --ardupilot is not given
 # where this project's machines keep the ArduPlane V4.5.7 SITL build (tests and CI use it): shared/ardupilot/
 # beside the checkout
@@ -130,11 +132,16 @@ class ArduPilot:
         out = open(self.console, "wb")
         try:
             self.proc = subprocess.Popen(self.command(), cwd=self.workdir, stdin=subprocess.DEVNULL, stdout=out,
-                                         stderr=subprocess.STDOUT, start_new_session=sys.platform != "win32")
+                                         stderr=subprocess.STDOUT, start_new_session=sys.platform != "win32",
+                                         preexec_fn=die_with_parent())
         except OSError as e:
             raise ArduPilotError(f"cannot start {self.binary}: {e.strerror}") from None
         finally:
             out.close()
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc is not None else None
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

@@ -54,7 +54,7 @@ class Ardupilot:
 
     def open_bridge(self, cfg: Config, u, mixer: Mixer, start: dict[str, float], record_every: int) -> Bridge:  # type: ignore[no-untyped-def]
         return Bridge(u, cfg.loop_library, mixer, start, wind_table(cfg.environment), port=ports(cfg.instance)[1],
-                      record_every=record_every)
+                      record_every=record_every, spin_us=cfg.spin_us)
 
     def idle_reason(self, bridge: object, timeout: float) -> str | None:
         return None

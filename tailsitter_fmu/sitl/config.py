@@ -36,6 +36,7 @@ class Config:
     mixer: Path | None = None
     mission: Path | None = None              # an unattended flight of this mission file
     out: Path | None = None                  # the result CSV; the autopilot's log beside it (.bin, .ulg)
+    log: Path | None = None                  # without out: the autopilot's log copied here (no CSV written)
     environment: Environment = field(default_factory=Environment)
     params: dict[str, float] = field(default_factory=dict)   # FMU parameter overrides
     instance: int = 0
@@ -48,6 +49,9 @@ class Config:
     ready_timeout: float = 180.0             # s (simulated) for the pre-arm checks
     on_rows: Callable[[np.ndarray], None] | None = None
     say: Callable[[str], None] = print
+    spin_us: int = 0                         # us the bridge spins for each packet before it blocks (bench/README.md)
+    cpu: int | str | None = "auto"           # the autopilot and the bridge's thread on one core (affinity.py): "auto" a
+                                             # free core claimed for the flight, N that core, None not pinned
 
 
 @dataclass
@@ -59,6 +63,7 @@ class Result:
     wall: float
     error: str | None = None
     bridge: object | None = None              # the bridge's counters at the end (packets, time per part)
+    cpu: int | None = None                    # the core the autopilot and the bridge were pinned to (None: not pinned)
 
 
 

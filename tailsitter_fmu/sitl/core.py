@@ -22,6 +22,7 @@ D = C.c_double
 BRIDGE_INPUTS = ("omega1", "omega2", "delta1", "delta2", "wind_n", "wind_e", "wind_d")
 # what a flight records: every output and input of the FMU (the columns of a result CSV)
 RECORDED = tuple(OUTPUTS) + tuple(INPUTS)
+MAX_SPIN_US = 100_000   # a spin longer than 0.1 s per packet is a busy loop, not a wait
 
 
 class BridgeError(RuntimeError):

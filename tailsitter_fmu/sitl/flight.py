@@ -29,8 +29,10 @@ from ..files import check_writable
 from ..parameters import check as check_parameters
 from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
-from .ardupilot_flight import Ardupilot
+from . import affinity
+from .ardupilot_flight import DEFAULT_PARM, Ardupilot  # noqa: F401 (DEFAULT_PARM: the API)
 from .config import Config, Result, SitlError, data_file, keep_newest  # noqa: F401 (the module's API)
+from .core import MAX_SPIN_US
 from .environment import Environment
 from .mavlink import Link, LinkError, VehicleState
 from .mixer import Mixer
@@ -44,6 +46,7 @@ LOG_FLUSH = 3.0   # s (simulated) served after the disarm: the autopilot writes 
 
 
 class Process(Protocol):
+    pid: int | None
     def alive(self) -> bool: ...
     def died(self) -> str: ...
     def stop(self) -> None: ...
@@ -121,8 +124,10 @@ def check_outputs(out: Path, inputs: Sequence, log_suffix: str = ".bin", who: st
                             f"({str(p)!r}): choose another --out")
 
 
-def prepare(cfg: Config, ap: Autopilot) -> tuple[list, list[int], Mixer, dict[str, float]]:
-    """Every check that needs nothing started: (mission items to upload, their commands, mixer, start values)."""
+def prepare(cfg: Config, ap: Autopilot | None = None) -> tuple[list, list[int], Mixer, dict[str, float]]:
+    """Every check that needs nothing started: (mission items to upload, their commands, mixer, start values);
+    ``ap``: the autopilot's side (default: cfg.autopilot's)."""
+    ap = ap or autopilot_of(cfg)
     items, commands = ap.mission(cfg)
     mixer = ap.mixer(cfg)
     start = start_values(cfg)
@@ -131,6 +136,11 @@ def prepare(cfg: Config, ap: Autopilot) -> tuple[list, list[int], Mixer, dict[st
             raise SitlError(f"{ap.name} parameter file {str(d)!r} does not exist")
     if cfg.out is not None:
         check_outputs(cfg.out, [cfg.mission, cfg.mixer, cfg.fmu, *cfg.defaults], ap.log_suffix, ap.name)
+    if cfg.cpu is not None and cfg.cpu != "auto" and (isinstance(cfg.cpu, bool) or cfg.cpu not in affinity.cores()):
+        allowed = ", ".join(map(str, affinity.cores())) or "pinning is not available here"
+        raise SitlError(f"cpu {cfg.cpu!r} is not a core this process may run on (cores: {allowed})")
+    if isinstance(cfg.spin_us, bool) or not isinstance(cfg.spin_us, int) or not 0 <= cfg.spin_us <= MAX_SPIN_US:
+        raise SitlError(f"spin = {cfg.spin_us!r} us must be an integer from 0 to {MAX_SPIN_US}")
     ap.prepare(cfg)
     return items, commands, mixer, start
 
@@ -174,6 +184,8 @@ def run(cfg: Config) -> Result:
     flight_wall = math.nan
     stop_serving: Callable[[], None] = lambda: None  # noqa: E731
     bridge_status = None
+    core: affinity.Claim | None = None
+    cpu: int | None = None
     try:
         every = max(1, int(round(ap.frame_rate / cfg.record_rate)))
         bridge = ap.open_bridge(cfg, u, mixer, start, every)
@@ -182,8 +194,16 @@ def run(cfg: Config) -> Result:
                           first_packet_timeout=cfg.startup_timeout, commands=commands, who=ap.name,
                           waits_for=ap.waits_for, idle_reason=lambda t: ap.idle_reason(bridge, t))
         if not cfg.attach:
+            if cfg.cpu == "auto":
+                core = affinity.claim_core()
+            cpu = core.number if core is not None else cfg.cpu if isinstance(cfg.cpu, int) else None
             ap.start(cfg, work)
+            pid = ap.process.pid if ap.process is not None else None
+            if cpu is not None and pid is not None:
+                affinity.pin_process(pid, cpu)
         session.start()
+        if cpu is not None and session.thread_id is not None:
+            affinity.pin_thread(session.thread_id, cpu)
         if items:
             try:
                 link = ap.connect(cfg, session)
@@ -222,9 +242,12 @@ def run(cfg: Config) -> Result:
             bridge_status = bridge.status
             bridge.close()
         u.close()
+        if core is not None:
+            core.release()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
-        if cfg.out is not None and ap.process is not None:
-            log = ap.keep_log(work, cfg.out.with_suffix(ap.log_suffix))
+        log_dest = cfg.out.with_suffix(ap.log_suffix) if cfg.out is not None else cfg.log
+        if log_dest is not None and ap.process is not None:
+            log = ap.keep_log(work, log_dest)
         shutil.rmtree(work, ignore_errors=True)
     texts = link.state.texts if link is not None else []
     if error is None and session is not None and session.crash is not None:
@@ -236,7 +259,7 @@ def run(cfg: Config) -> Result:
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
-    return Result(rows, summary, log, texts, wall, error, bridge_status)
+    return Result(rows, summary, log, texts, wall, error, bridge_status, cpu)
 
 
 def _died_badly(proc: Process) -> bool:

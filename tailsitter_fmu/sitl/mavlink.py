@@ -274,6 +274,13 @@ class Link:
         sent = 0
         t_end = self.clock() + sim_timeout
         while True:
+            if sent == 0:   # nothing asked yet: the count may be lost (UDP): say it again every simulated second
+                while not self.wait(lambda s: bool(self._mission), "", 1.0, quiet=True):
+                    if self.clock() > t_end:
+                        raise LinkError(f"timed out after {sim_timeout:g} s (simulated) waiting for {self.who}'s "
+                                        "mission requests" + self._last_texts())
+                    with self._sending:
+                        self.conn.mav.mission_count_send(sysid, comp, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
             self.wait(lambda s: bool(self._mission), f"{self.who}'s mission requests", max(0.1, t_end - self.clock()))
             with self._cond:
                 m = self._mission.pop(0)

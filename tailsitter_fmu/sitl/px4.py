@@ -35,6 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .process import die_with_parent
 from .instances import TCP, UDP
 
 ENV_BUILD = "TAILSITTER_PX4"   # the user's PX4 SITL build, when --px4 is not given
@@ -184,11 +185,15 @@ class Px4:
         try:
             self.proc = subprocess.Popen(self.command(bin_dir), cwd=self.workdir, stdin=subprocess.DEVNULL, stdout=out,
                                          stderr=subprocess.STDOUT, env=self.environment(),
-                                         start_new_session=sys.platform != "win32")
+                                         start_new_session=sys.platform != "win32", preexec_fn=die_with_parent())
         except OSError as e:
             raise Px4Error(f"cannot start {self.build.binary}: {e.strerror}") from None
         finally:
             out.close()
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc is not None else None
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

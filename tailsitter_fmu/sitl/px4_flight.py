@@ -102,7 +102,7 @@ class Px4Autopilot:
         mag = field(home.lat, home.lon, home.alt, env.sensors.mag_year).ned
         return Px4Bridge(u, cfg.loop_library, mixer, start, wind_table(env), mag, port=SIM_PORT + cfg.instance,
                          home=Home(home.lat, home.lon, home.alt, home.heading), sensors=env.sensors,
-                         record_every=record_every)
+                         record_every=record_every, spin_us=cfg.spin_us)
 
     def idle_reason(self, bridge: object, timeout: float) -> str | None:
         return bridge.timeout_reason(timeout) if isinstance(bridge, Px4Bridge) else None
