@@ -15,7 +15,8 @@
  *     (input = gain (pwm - zero), clamped to [lo, hi]; a PWM outside [accept_lo, accept_hi] is an
  *     error), the wind at t is interpolated from the table, one fmi2DoStep(t, 1/frame_rate), and the
  *     reply is one JSON line of the FMU's sensor outputs at t + 1/frame_rate, sent to the packet's
- *     sender.
+ *     sender.  The FMU, the mixer, the wind and the recording are sitl_core.h's, which the PX4 bridge
+ *     (sitl_px4.c) shares.
  *
  * The JSON is written for ArduPilot's parser (compact: `"key":value`, vectors `[a,b,c]`):
  *   {"timestamp":t,"imu":{"gyro":[gyro_x,gyro_y,gyro_z],"accel_body":[accel_x,accel_y,accel_z]},
@@ -26,66 +27,23 @@
  *
  * Nothing is allocated per packet; every wait is bounded (tss_serve's timeout and wall limit); the wait for the
  * next packet may spin first (TssConfig.spin_us, next_packet). */
-#if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
-#define _POSIX_C_SOURCE 200809L
-#endif
-#ifdef _WIN32
-#include <winsock2.h>   /* before windows.h (loop_fmu.h) */
-#include <ws2tcpip.h>
-#endif
-#include "loop_fmu.h"
-
-#include <math.h>
-#include <stdint.h>
-
-#ifdef _WIN32
-typedef SOCKET Socket;
-#define BAD_SOCKET INVALID_SOCKET
-#define close_socket closesocket
-typedef int socklen_t_;
-#else
-#include <arpa/inet.h>
-#include <errno.h>
-#include <fcntl.h>
-#include <netinet/in.h>
-#include <poll.h>
-#include <sys/socket.h>
-#include <time.h>
-#include <unistd.h>
-typedef int Socket;
-#define BAD_SOCKET (-1)
-#define close_socket close
-typedef socklen_t socklen_t_;
-#endif
+#include "sitl_net.h"
+#include "sitl_core.h"
 
 #define TSS_MAGIC16 18458
 #define TSS_MAGIC32 29569
 #define TSS_SIZE16 (8 + 2 * 16)
 #define TSS_SIZE32 (8 + 2 * 32)
-#define TSS_N_SENSORS 17
-#define TSS_N_INPUTS 7
-#define TSS_REPLY_MAX 640   /* >= 116 + 18 x 24 (format_reply) */
+#define TSS_N_SENSORS 17   /* gyro_x..z accel_x..z pos_n..d vel_n..d quat_w..z airspeed: the core's outputs */
+#define TSS_REPLY_MAX 640  /* >= 116 + 18 x 24 (format_reply) */
 
 /* tss_serve's results */
 enum { TSS_CHUNK_DONE = 0, TSS_TIMEOUT = 1, TSS_RESTARTED = 2, TSS_WALL = 3, TSS_ERROR = -1 };
 
 typedef struct {
-    /* the FMU: its FMI 2.0 binary, GUID and resource location; start values */
-    const char *library, *guid, *resources;
-    size_t n_real; const unsigned *real_vr; const double *real_value;
-    size_t n_int; const unsigned *int_vr; const int *int_value;
-    const unsigned *input_vr;     /* 7: omega1 omega2 delta1 delta2 wind_n wind_e wind_d */
-    const unsigned *sensor_vr;    /* 17: gyro_x..z accel_x..z pos_n..d vel_n..d quat_w..z airspeed */
-    /* the mixer, per model input omega1 omega2 delta1 delta2 */
-    int channel[4];               /* 0-based servo output */
-    double zero[4], gain[4], lo[4], hi[4];
-    double accept_lo[4], accept_hi[4];
-    /* the wind: rows (wind_n, wind_e, wind_d) at t = k wind_dt, linear in between, held after the last */
-    size_t n_wind; double wind_dt; const double *wind;
-    /* the socket: the address and UDP port to listen on */
-    const char *address; int port;
-    /* recording: every rec_every-th frame, the n_rec values rec_vr (after time) into rec, rec_capacity rows */
-    size_t n_rec; const unsigned *rec_vr; double *rec; size_t rec_capacity; int rec_every;
+    CoreConfig core;              /* the FMU (core.out_vr: the TSS_N_SENSORS sensors of the reply), the mixer
+                                     (outputs: the servo channels' PWM), the wind, the recording */
+    const char *address; int port;   /* the UDP socket to listen on */
     /* waiting for a packet: spin on non-blocking reads for up to spin_us before blocking in poll (0: block at
      * once; POSIX only).  A thread still running when its packet arrives needs no wake-up through the scheduler
      * (on a virtual machine whose idle cores halt, a wake-up costs tens of us: bench/README.md) */
@@ -112,12 +70,9 @@ typedef struct {
 
 typedef struct {
     TssConfig cfg;
-    Fmu fmu;
-    LogSink sink;
-    fmi2CallbackFunctions cb;
+    Core core;
     Socket sock;
     int started;                  /* a packet was served since the last instantiation */
-    uint64_t frames_since_rec;
     struct sockaddr_storage peer;
     socklen_t_ peer_len;
     char reply[TSS_REPLY_MAX];
@@ -136,67 +91,6 @@ static int fail(Bridge *b, const char *fmt, ...) {
     vsnprintf(b->st.error, sizeof b->st.error, fmt, ap);
     va_end(ap);
     return TSS_ERROR;
-}
-
-static uint64_t now_ns(void) {
-#ifdef _WIN32
-    LARGE_INTEGER f, c;
-    QueryPerformanceFrequency(&f);
-    QueryPerformanceCounter(&c);
-    return (uint64_t)((double)c.QuadPart * 1e9 / (double)f.QuadPart);
-#else
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
-#endif
-}
-
-/* A fresh instance with the start values, initialised at t = 0 (0, or TSS_ERROR). */
-static int instantiate(Bridge *b) {
-    TssConfig *c = &b->cfg;
-    fmu_free_instance(&b->fmu);
-    b->sink.last[0] = '\0';
-    b->fmu.c = b->fmu.instantiate("TailSitter", fmi2CoSimulation, c->guid, c->resources, &b->cb, fmi2False,
-                                  fmi2False);
-    if (!b->fmu.c) return fail(b, "fmi2Instantiate failed: %s", b->sink.last[0] ? b->sink.last : "no log message");
-#define INIT(expr, name)                                                                                      \
-    if ((expr) > fmi2Warning)                                                                                 \
-        return fail(b, "%s failed: %s", name, b->sink.last[0] ? b->sink.last : "no log message");
-    INIT(b->fmu.setup(b->fmu.c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment")
-    INIT(b->fmu.enter(b->fmu.c), "fmi2EnterInitializationMode")
-    if (c->n_real) INIT(b->fmu.set_real(b->fmu.c, c->real_vr, c->n_real, c->real_value), "fmi2SetReal")
-    if (c->n_int) INIT(b->fmu.set_integer(b->fmu.c, c->int_vr, c->n_int, c->int_value), "fmi2SetInteger")
-    INIT(b->fmu.exit_init(b->fmu.c), "fmi2ExitInitializationMode")
-#undef INIT
-    b->st.t = 0.0;
-    b->started = 0;
-    b->frames_since_rec = 0;
-    return 0;
-}
-
-static void wind_at(const TssConfig *c, double t, double w[3]) {
-    w[0] = w[1] = w[2] = 0.0;
-    if (!c->n_wind) return;
-    double x = c->wind_dt > 0.0 ? t / c->wind_dt : 0.0;
-    if (!(x > 0.0)) x = 0.0;
-    size_t k = (size_t)x;
-    if (k + 1 >= c->n_wind) {
-        memcpy(w, c->wind + 3 * (c->n_wind - 1), 3 * sizeof(double));
-        return;
-    }
-    double f = x - (double)k;
-    for (int i = 0; i < 3; i++) w[i] = (1.0 - f) * c->wind[3 * k + i] + f * c->wind[3 * (k + 1) + i];
-}
-
-static int record(Bridge *b, size_t *rows) {
-    TssConfig *c = &b->cfg;
-    if (!c->n_rec || !c->rec || *rows >= c->rec_capacity) return 0;
-    double *row = c->rec + *rows * (c->n_rec + 1);
-    row[0] = b->st.t;
-    if (b->fmu.get_real(b->fmu.c, c->rec_vr, c->n_rec, row + 1) > fmi2Warning)
-        return fail(b, "fmi2GetReal of the recorded variables failed at t = %.6f s: %s", b->st.t, b->sink.last);
-    (*rows)++;
-    return 0;
 }
 
 /* x in fixed notation with 9 decimals (what ArduPilot's atof and sscanf("%f") read; 1e-9 is finer than
@@ -249,7 +143,7 @@ static char *put_vector(char *p, const char *key, const double *v, int n) {
 static int format_reply(Bridge *b, const double *y) {
     char *p = b->reply;
     p = put_text(p, "{\"timestamp\":");
-    p += put_number(p, b->st.t);
+    p += put_number(p, b->core.t);
     p = put_vector(p, ",\"imu\":{\"gyro\":", y, 3);
     p = put_vector(p, ",\"accel_body\":", y + 3, 3);
     p = put_vector(p, "},\"position\":", y + 6, 3);
@@ -284,8 +178,7 @@ static void describe_peer(Bridge *b) {
 }
 
 /* One packet of n bytes: 0 (served), TSS_RESTARTED (served after a restart) or TSS_ERROR. */
-static int serve_packet(Bridge *b, const unsigned char *p, int n, size_t *rows) {
-    TssConfig *c = &b->cfg;
+static int serve_packet(Bridge *b, const unsigned char *p, int n) {
     unsigned magic = (unsigned)p[0] | ((unsigned)p[1] << 8);
     int n_pwm = 0;
     if (n >= 2 && magic == TSS_MAGIC16 && n == TSS_SIZE16) n_pwm = 16;
@@ -306,44 +199,35 @@ static int serve_packet(Bridge *b, const unsigned char *p, int n, size_t *rows) 
     }
     if (b->started && count < b->st.frame_count) {    /* ArduPilot restarted */
         describe_peer(b);
-        if (instantiate(b)) return TSS_ERROR;
+        if (core_instantiate(&b->core)) return TSS_ERROR;
+        b->started = 0;
         b->st.restarts++;
         restarted = 1;
     }
     uint16_t pwm[32];
-    for (int i = 0; i < n_pwm; i++) pwm[i] = (uint16_t)(p[8 + 2 * i] | (p[9 + 2 * i] << 8));
-    double u[TSS_N_INPUTS];
-    for (int i = 0; i < 4; i++) {
-        int ch = c->channel[i];
-        if (ch >= n_pwm) return fail(b, "the mixer reads servo output %d, the packets carry %d", ch + 1, n_pwm);
-        double v = (double)pwm[ch];
-        if (v < c->accept_lo[i] || v > c->accept_hi[i])
-            return fail(b, "servo output %d (SERVO%d) = %u us at t = %.3f s is outside the mixer's accepted range "
-                        "%g..%g us", ch + 1, ch + 1, (unsigned)pwm[ch], b->st.t, c->accept_lo[i], c->accept_hi[i]);
-        double x = c->gain[i] * (v - c->zero[i]);
-        u[i] = x < c->lo[i] ? c->lo[i] : (x > c->hi[i] ? c->hi[i] : x);
+    double values[32];
+    for (int i = 0; i < n_pwm; i++) {
+        pwm[i] = (uint16_t)(p[8 + 2 * i] | (p[9 + 2 * i] << 8));
+        values[i] = (double)pwm[i];
     }
-    double dt = 1.0 / (double)rate;
-    uint64_t t0 = now_ns();
-    wind_at(c, b->st.t, u + 4);
-    if (b->fmu.set_real(b->fmu.c, c->input_vr, TSS_N_INPUTS, u) > fmi2Warning)
-        return fail(b, "fmi2SetReal of the inputs failed at t = %.6f s: %s", b->st.t, b->sink.last);
-    if (b->fmu.do_step(b->fmu.c, b->st.t, dt, fmi2True) > fmi2Warning)
-        return fail(b, "fmi2DoStep(t = %.6f s, h = %g s) failed: %s", b->st.t, dt,
-                    b->sink.last[0] ? b->sink.last : "no log message");
-    b->st.steps++;
-    b->st.t += dt;
-    double y[TSS_N_SENSORS];
-    if (b->fmu.get_real(b->fmu.c, c->sensor_vr, TSS_N_SENSORS, y) > fmi2Warning)
-        return fail(b, "fmi2GetReal of the sensors failed at t = %.6f s: %s", b->st.t, b->sink.last);
-    for (int i = 0; i < TSS_N_SENSORS; i++)
-        if (!isfinite(y[i])) return fail(b, "sensor output %d is not finite at t = %.6f s", i, b->st.t);
-    uint64_t t1 = now_ns();
-    if (format_reply(b, y)) return TSS_ERROR;
-    uint64_t t2 = now_ns();
+    int m = core_mix(&b->core, values, n_pwm);
+    if (m <= -100) {
+        int ch = b->core.cfg.channel[-100 - m];
+        return fail(b, "servo output %d (SERVO%d) = %u us at t = %.3f s is outside the mixer's accepted range "
+                    "%g..%g us", ch + 1, ch + 1, (unsigned)pwm[ch], b->core.t, b->core.cfg.accept_lo[-100 - m],
+                    b->core.cfg.accept_hi[-100 - m]);
+    }
+    if (m < 0) return fail(b, "the mixer reads servo output %d, the packets carry %d", b->core.cfg.channel[-2 - m] + 1,
+                           n_pwm);
+    uint64_t f0 = b->core.fmu_ns;
+    if (core_step(&b->core, 1.0 / (double)rate)) return TSS_ERROR;   /* (its reason is in st.error) */
+    uint64_t t1 = core_now_ns();
+    if (format_reply(b, b->core.y)) return TSS_ERROR;
+    uint64_t t2 = core_now_ns();
     if (send_reply(b)) return TSS_ERROR;
-    uint64_t t3 = now_ns();
-    b->st.fmu_ns += t1 - t0;
+    uint64_t t3 = core_now_ns();
+    b->st.steps++;
+    b->st.fmu_ns += b->core.fmu_ns - f0;
     b->st.json_ns += t2 - t1;
     b->st.send_ns += t3 - t2;
     b->started = 1;
@@ -351,11 +235,7 @@ static int serve_packet(Bridge *b, const unsigned char *p, int n, size_t *rows) 
     b->st.frame_rate = (double)rate;
     memcpy(b->st.pwm, pwm, (size_t)n_pwm * sizeof pwm[0]);
     b->st.n_pwm = n_pwm;
-    memcpy(b->st.inputs, u, sizeof b->st.inputs);
-    if (++b->frames_since_rec >= (uint64_t)(c->rec_every > 0 ? c->rec_every : 1)) {
-        b->frames_since_rec = 0;
-        if (record(b, rows)) return TSS_ERROR;
-    }
+    memcpy(b->st.inputs, b->core.u, sizeof b->st.inputs);
     return restarted ? TSS_RESTARTED : 0;
 }
 
@@ -370,22 +250,20 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
     }
     b->cfg = *cfg;
     b->sock = BAD_SOCKET;
-    b->cb.logger = loop_logger;
-    b->cb.allocateMemory = calloc;
-    b->cb.freeMemory = free;
-    b->cb.componentEnvironment = &b->sink;
+    if (cfg->core.n_out != TSS_N_SENSORS) {
+        snprintf(err, err_len, "the JSON reply needs %d sensor outputs, %u given", TSS_N_SENSORS,
+                 (unsigned)cfg->core.n_out);
+        free(b);
+        return NULL;
+    }
     for (int i = 0; i < 4; i++) {
-        if (cfg->channel[i] < 0 || cfg->channel[i] >= 32) {
-            snprintf(err, err_len, "mixer channel %d is not a servo output 1..32", cfg->channel[i] + 1);
-            tss_close(b);
+        if (cfg->core.channel[i] < 0 || cfg->core.channel[i] >= 32) {
+            snprintf(err, err_len, "mixer channel %d is not a servo output 1..32", cfg->core.channel[i] + 1);
+            free(b);
             return NULL;
         }
     }
-    if (fmu_load(&b->fmu, cfg->library, "TailSitter", err, err_len)) {
-        tss_close(b);
-        return NULL;
-    }
-    if (instantiate(b)) {
+    if (core_open(&b->core, &cfg->core, b->st.error, sizeof b->st.error)) {
         snprintf(err, err_len, "%s", b->st.error);
         tss_close(b);
         return NULL;
@@ -418,65 +296,50 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
         tss_close(b);
         return NULL;
     }
-#ifndef _WIN32
-    /* reads never block (the spin of next_packet); the waiting is poll's */
-    int flags = fcntl(b->sock, F_GETFL, 0);
-    if (flags < 0 || fcntl(b->sock, F_SETFL, flags | O_NONBLOCK) != 0) {
-        snprintf(err, err_len, "cannot make the UDP socket non-blocking: %s", strerror(errno));
+    if (net_nonblocking(b->sock)) {   /* reads never block (the spin of next_packet); the waiting is poll's */
+        snprintf(err, err_len, "cannot make the UDP socket non-blocking");
         tss_close(b);
         return NULL;
     }
-#endif
     return b;
 }
 
 /* Waits for the next packet and reads it into buf: 0 with its size in *n, or
  * TSS_TIMEOUT (nothing for timeout_s), TSS_WALL (wall_end, when not 0, passed), TSS_ERROR.
- * The socket is non-blocking (POSIX): with cfg.spin_us > 0 it first tries to read for up to spin_us
- * (counted in st.spin_*), then waits in poll as without it. */
+ * The socket is non-blocking: with cfg.spin_us > 0 it first tries to read for up to spin_us (counted in
+ * st.spin_*), then waits in poll as without it. */
 static int next_packet(Bridge *b, unsigned char *buf, size_t size, double timeout_s, uint64_t wall_end, int *n) {
-#ifndef _WIN32
     if (b->cfg.spin_us > 0) {
-        uint64_t t0 = now_ns(), t = t0, spin_end = t0 + (uint64_t)b->cfg.spin_us * 1000u;
+        uint64_t t0 = core_now_ns(), t = t0, spin_end = t0 + (uint64_t)b->cfg.spin_us * 1000u;
         if (wall_end && spin_end > wall_end) spin_end = wall_end;
         do {
             b->peer_len = (socklen_t_)sizeof b->peer;
             *n = (int)recvfrom(b->sock, (char *)buf, size, 0, (struct sockaddr *)&b->peer, &b->peer_len);
             if (*n >= 0) {
                 b->st.spin_hits++;
-                b->st.spin_ns += now_ns() - t0;
+                b->st.spin_ns += core_now_ns() - t0;
                 return 0;
             }
-            if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
-                return fail(b, "receiving a servo packet failed: %s", strerror(errno));
-            t = now_ns();
+            if (!net_would_block()) return fail(b, "receiving a servo packet failed");
+            t = core_now_ns();
         } while (t < spin_end);
         b->st.spin_misses++;
         b->st.spin_ns += t - t0;
     }
-#endif
     for (;;) {
-        uint64_t t0 = now_ns();
+        uint64_t t0 = core_now_ns();
         if (wall_end && t0 >= wall_end) return TSS_WALL;
-        b->peer_len = (socklen_t_)sizeof b->peer;
-        double wait_s = timeout_s;
-        if (wall_end && (double)(wall_end - t0) * 1e-9 < wait_s) wait_s = (double)(wall_end - t0) * 1e-9;
-        int ms = (int)ceil(wait_s * 1000.0);
-#ifdef _WIN32
-        WSAPOLLFD pfd = {b->sock, POLLRDNORM, 0};
-        int ready = WSAPoll(&pfd, 1, ms);
-#else
-        struct pollfd pfd = {b->sock, POLLIN, 0};
-        int ready = poll(&pfd, 1, ms);
-        if (ready < 0 && errno == EINTR) continue;
-#endif
+        int ready = net_wait(b->sock, 0, net_wait_ms(timeout_s, t0, wall_end));
         if (ready < 0) return fail(b, "waiting for ArduPilot's servo packets failed");
-        if (ready == 0) return wall_end && now_ns() >= wall_end ? TSS_WALL : TSS_TIMEOUT;
+        if (ready == 0) {
+            uint64_t now = core_now_ns();
+            if (wall_end && now >= wall_end) return TSS_WALL;
+            if ((double)(now - t0) * 1e-9 >= timeout_s - 1e-3) return TSS_TIMEOUT;
+            continue;   /* (interrupted) */
+        }
         b->peer_len = (socklen_t_)sizeof b->peer;
         *n = (int)recvfrom(b->sock, (char *)buf, size, 0, (struct sockaddr *)&b->peer, &b->peer_len);
-#ifndef _WIN32
-        if (*n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;   /* (non-blocking) */
-#endif
+        if (*n < 0 && net_would_block()) continue;
         if (*n < 0) return fail(b, "receiving a servo packet failed");
         return 0;
     }
@@ -485,31 +348,32 @@ static int next_packet(Bridge *b, unsigned char *buf, size_t size, double timeou
 /* Serves packets until the FMU's time reaches t_until (TSS_CHUNK_DONE), no packet came for
  * timeout_s (TSS_TIMEOUT), ArduPilot restarted (TSS_RESTARTED, after serving the first frame),
  * wall_s of wall time passed (TSS_WALL), or an error (TSS_ERROR, st.error).  Recorded rows start at
- * the beginning of cfg.rec on every call (st.rec_rows). */
+ * the beginning of cfg.core.rec on every call (st.rec_rows). */
 LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wall_s, TssStatus *out) {
     unsigned char buf[256];
-    size_t rows = 0;
     int rc = TSS_CHUNK_DONE;
-    uint64_t wall_end = wall_s > 0 ? now_ns() + (uint64_t)(wall_s * 1e9) : 0;
+    uint64_t wall_end = wall_s > 0 ? core_now_ns() + (uint64_t)(wall_s * 1e9) : 0;
     b->st.error[0] = '\0';
-    while (b->st.t < t_until - 1e-12) {
-        if (b->cfg.n_rec && rows >= b->cfg.rec_capacity) break;   /* the chunk's rows are full */
+    b->core.rows = 0;
+    while (b->core.t < t_until - 1e-12) {
+        if (core_rows_full(&b->core)) break;   /* the chunk's rows are full */
         int n = 0;
         int got = next_packet(b, buf, sizeof buf, timeout_s, wall_end, &n);
         if (got != 0) {
             rc = got;
             break;
         }
-        uint64_t t1 = now_ns();
+        uint64_t t1 = core_now_ns();
         if (!b->st.packets++) describe_peer(b);
-        int r = serve_packet(b, buf, n, &rows);
-        b->st.busy_ns += now_ns() - t1;
+        int r = serve_packet(b, buf, n);
+        b->st.busy_ns += core_now_ns() - t1;
         if (r == TSS_ERROR || r == TSS_RESTARTED) {
             rc = r;
             break;
         }
     }
-    b->st.rec_rows = rows;
+    b->st.t = b->core.t;
+    b->st.rec_rows = b->core.rows;
     if (out) *out = b->st;
     return rc;
 }
@@ -520,6 +384,6 @@ LOOP_EXPORT void tss_close(Bridge *b) {
 #ifdef _WIN32
     WSACleanup();
 #endif
-    fmu_unload(&b->fmu);
+    core_close(&b->core);
     free(b);
 }

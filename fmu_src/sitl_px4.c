@@ -37,41 +37,9 @@
  * value repeated exactly 100 times for a stuck sensor.
  *
  * Nothing is allocated per frame; every wait is bounded (tsp_serve's timeout and wall limit). */
-#if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
-#define _POSIX_C_SOURCE 200809L
-#endif
-#ifdef _WIN32
-#include <winsock2.h>   /* before windows.h (loop_fmu.h) */
-#include <ws2tcpip.h>
-#endif
+#include "sitl_net.h"
 #include "sitl_core.h"
 #include "sitl_mavlink.h"
-
-#ifdef _WIN32
-typedef SOCKET Socket;
-#define BAD_SOCKET INVALID_SOCKET
-#define close_socket closesocket
-typedef int socklen_t_;
-#define SEND_FLAGS 0
-#else
-#include <arpa/inet.h>
-#include <errno.h>
-#include <fcntl.h>
-#include <netinet/in.h>
-#include <netinet/tcp.h>
-#include <poll.h>
-#include <sys/socket.h>
-#include <unistd.h>
-typedef int Socket;
-#define BAD_SOCKET (-1)
-#define close_socket close
-typedef socklen_t socklen_t_;
-#ifdef MSG_NOSIGNAL
-#define SEND_FLAGS MSG_NOSIGNAL
-#else
-#define SEND_FLAGS 0   /* (macOS: SO_NOSIGPIPE on the socket) */
-#endif
-#endif
 
 #define TSP_N_SENSORS 16   /* gyro_x..z accel_x..z pos_n..d vel_n..d quat_w..z */
 #define TSP_N_CONTROLS 16
@@ -243,13 +211,10 @@ static int send_all(Px4 *b, const uint8_t *p, int n) {
     while (n > 0) {
         int k = (int)send(b->sock, (const char *)p, (size_t)n, SEND_FLAGS);
         if (k <= 0) {
-#ifndef _WIN32
-            if (k < 0 && (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)) {
-                struct pollfd pfd = {b->sock, POLLOUT, 0};
-                poll(&pfd, 1, 100);
+            if (k < 0 && net_would_block()) {   /* the send buffer is full: PX4 reads it */
+                net_wait(b->sock, 1, 100);
                 continue;
             }
-#endif
             return fail(b, "sending to PX4 (%s) failed: the connection is gone", b->st.peer);
         }
         p += k;
@@ -374,41 +339,9 @@ static void describe_peer(Px4 *b, const struct sockaddr_storage *ss) {
     snprintf(b->st.peer, sizeof b->st.peer, "%s:%d", host, port);
 }
 
-static int set_nonblocking(Socket s) {
-#ifdef _WIN32
-    u_long on = 1;
-    return ioctlsocket(s, FIONBIO, &on) == 0 ? 0 : -1;
-#else
-    int flags = fcntl(s, F_GETFL, 0);
-    return flags < 0 || fcntl(s, F_SETFL, flags | O_NONBLOCK) != 0 ? -1 : 0;
-#endif
-}
-
-static int wait_fd(Socket s, short events, int ms) {
-#ifdef _WIN32
-    WSAPOLLFD pfd = {s, events == POLLIN ? POLLRDNORM : POLLWRNORM, 0};
-    return WSAPoll(&pfd, 1, ms);
-#else
-    struct pollfd pfd = {s, events, 0};
-    int r = poll(&pfd, 1, ms);
-    return r < 0 && errno == EINTR ? 0 : r;
-#endif
-}
-
-/* ms to wait: the smaller of timeout_s and what is left to wall_end */
-static int wait_ms(double timeout_s, uint64_t wall_end) {
-    double s = timeout_s;
-    if (wall_end) {
-        uint64_t now = core_now_ns();
-        double left = now >= wall_end ? 0.0 : (double)(wall_end - now) * 1e-9;
-        if (left < s) s = left;
-    }
-    return s <= 0.0 ? 0 : (int)ceil(s * 1000.0);
-}
-
 /* Accepts PX4's connection: 0, TSP_TIMEOUT (none within timeout_s), TSP_WALL or TSP_ERROR. */
 static int accept_px4(Px4 *b, double timeout_s, uint64_t wall_end) {
-    int ready = wait_fd(b->listener, POLLIN, wait_ms(timeout_s, wall_end));
+    int ready = net_wait(b->listener, 0, net_wait_ms(timeout_s, core_now_ns(), wall_end));
     if (ready < 0) return fail(b, "waiting for PX4 to connect failed");
     if (ready == 0) return wall_end && core_now_ns() >= wall_end ? TSP_WALL : TSP_TIMEOUT;
     struct sockaddr_storage ss;
@@ -420,7 +353,7 @@ static int accept_px4(Px4 *b, double timeout_s, uint64_t wall_end) {
 #if defined(SO_NOSIGPIPE)
     setsockopt(s, SOL_SOCKET, SO_NOSIGPIPE, (const char *)&one, sizeof one);
 #endif
-    if (set_nonblocking(s)) {
+    if (net_nonblocking(s)) {
         close_socket(s);
         return fail(b, "cannot make PX4's connection non-blocking");
     }
@@ -445,11 +378,7 @@ static int read_some(Px4 *b) {
         return 1;
     }
     if (k == 0) return TSP_CLOSED;
-#ifdef _WIN32
-    if (WSAGetLastError() == WSAEWOULDBLOCK) return 0;
-#else
-    if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return 0;
-#endif
+    if (net_would_block()) return 0;
     return TSP_CLOSED;   /* reset by the peer */
 }
 
@@ -516,7 +445,7 @@ static int wait_answer(Px4 *b, double timeout_s, uint64_t wall_end) {
             b->st.wait_ns += now - t0;
             return TSP_WALL;
         }
-        int ready = wait_fd(b->sock, POLLIN, wait_ms((double)(deadline - now) * 1e-9, wall_end));
+        int ready = net_wait(b->sock, 0, net_wait_ms((double)(deadline - now) * 1e-9, now, wall_end));
         if (ready < 0) return fail(b, "waiting for PX4's HIL_ACTUATOR_CONTROLS failed");
     }
     b->st.wait_ns += core_now_ns() - t0;
@@ -535,7 +464,7 @@ static int pace(Px4 *b, uint64_t wall_end) {
     uint64_t now = core_now_ns();
     if (wall_end && due > wall_end) due = wall_end;
     if (due > now) {
-        wait_fd(b->sock, POLLIN, (int)((due - now) / 1000000u));   /* (woken early by PX4's first answer) */
+        net_wait(b->sock, 0, (int)((due - now) / 1000000u));   /* (woken early by PX4's first answer) */
         r = read_some(b);
         while (r == 1) r = read_some(b);
         if (r == TSP_CLOSED) return TSP_CLOSED;
@@ -612,7 +541,7 @@ LOOP_EXPORT Px4 *tsp_open(const TspConfig *cfg, char *err, size_t err_len) {
     if (b->listener != BAD_SOCKET)
         setsockopt(b->listener, SOL_SOCKET, SO_REUSEADDR, (const char *)&one, sizeof one);
     if (b->listener == BAD_SOCKET || bind(b->listener, (struct sockaddr *)&a, sizeof a) != 0 ||
-        listen(b->listener, 1) != 0 || set_nonblocking(b->listener)) {
+        listen(b->listener, 1) != 0 || net_nonblocking(b->listener)) {
 #ifdef _WIN32
         const char *why = "bind failed (is another bridge or simulator using it?)";
 #else

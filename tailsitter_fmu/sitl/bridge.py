@@ -10,20 +10,18 @@ MAVLink, write the live view and watch the flight between chunks.
 from __future__ import annotations
 
 import ctypes as C
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..simulation import Unpacked, resource_uri
-from ..variables import BY_NAME
-from .core import BRIDGE_INPUTS, MAX_SPIN_US, RECORDED, BridgeError, Served, Wind
+from ..simulation import Unpacked
+from .core import BRIDGE_INPUTS, MAX_SPIN_US, RECORDED, Arrays, BridgeError, CoreConfig, Served, Wind, core_config, library
 from .mixer import Mixer
 
 __all__ = ["Bridge", "BridgeError", "Served", "Wind", "RECORDED", "BRIDGE_INPUTS", "SENSORS", "Status"]
 
-U = C.c_uint
 D = C.c_double
 
 # the order of the JSON reply (fmu_src/sitl_bridge.c, format_reply)
@@ -34,18 +32,7 @@ SENSORS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "pos_n
 class TssConfig(C.Structure):
     """TssConfig of fmu_src/sitl_bridge.c, field for field."""
 
-    _fields_ = [
-        ("library", C.c_char_p), ("guid", C.c_char_p), ("resources", C.c_char_p),
-        ("n_real", C.c_size_t), ("real_vr", C.POINTER(U)), ("real_value", C.POINTER(D)),
-        ("n_int", C.c_size_t), ("int_vr", C.POINTER(U)), ("int_value", C.POINTER(C.c_int)),
-        ("input_vr", C.POINTER(U)), ("sensor_vr", C.POINTER(U)),
-        ("channel", C.c_int * 4), ("zero", D * 4), ("gain", D * 4), ("lo", D * 4), ("hi", D * 4),
-        ("accept_lo", D * 4), ("accept_hi", D * 4),
-        ("n_wind", C.c_size_t), ("wind_dt", D), ("wind", C.POINTER(D)),
-        ("address", C.c_char_p), ("port", C.c_int),
-        ("n_rec", C.c_size_t), ("rec_vr", C.POINTER(U)), ("rec", C.POINTER(D)), ("rec_capacity", C.c_size_t),
-        ("rec_every", C.c_int), ("spin_us", C.c_int),
-    ]
+    _fields_ = [("core", CoreConfig), ("address", C.c_char_p), ("port", C.c_int), ("spin_us", C.c_int)]
 
 
 class TssStatus(C.Structure):
@@ -60,24 +47,13 @@ class TssStatus(C.Structure):
     ]
 
 
-_LIBS: dict[str, C.CDLL] = {}
-
-
-def _library(path: Path) -> C.CDLL:
-    key = str(path)
-    if key not in _LIBS:
-        lib = C.CDLL(key)
-        try:
-            lib.tss_open.argtypes = [C.POINTER(TssConfig), C.c_char_p, C.c_size_t]
-        except AttributeError:
-            raise BridgeError(f"{path} has no SITL bridge (tss_open): rebuild it (python build.py --model loop)") from None
-        lib.tss_open.restype = C.c_void_p
-        lib.tss_serve.argtypes = [C.c_void_p, D, D, D, C.POINTER(TssStatus)]
-        lib.tss_serve.restype = C.c_int
-        lib.tss_close.argtypes = [C.c_void_p]
-        lib.tss_close.restype = None
-        _LIBS[key] = lib
-    return _LIBS[key]
+def _setup(lib: C.CDLL) -> None:
+    lib.tss_open.argtypes = [C.POINTER(TssConfig), C.c_char_p, C.c_size_t]
+    lib.tss_open.restype = C.c_void_p
+    lib.tss_serve.argtypes = [C.c_void_p, D, D, D, C.POINTER(TssStatus)]
+    lib.tss_serve.restype = C.c_int
+    lib.tss_close.argtypes = [C.c_void_p]
+    lib.tss_close.restype = None
 
 
 @dataclass
@@ -111,36 +87,14 @@ class Bridge:
     def __init__(self, fmu: Unpacked, loop_library: Path, mixer: Mixer, start: Mapping[str, float],
                  wind: Wind, port: int = 9002, address: str = "127.0.0.1", record_every: int = 12,
                  chunk_rows: int = 4096, spin_us: int = 0) -> None:
-        from ..flight.masters import binary
-
-        self._lib = _library(loop_library)
+        self._lib = library(loop_library, "tss_open", _setup)
         self.mixer = mixer
-        self._keep: list[object] = []
-        vr = fmu.vr
-        reals = {k: float(v) for k, v in start.items() if BY_NAME[k].type == "Real"}
-        ints = {k: int(v) for k, v in start.items() if BY_NAME[k].type == "Integer"}
+        self._arrays = Arrays()
         self.record_names = RECORDED
         self.rows = np.zeros((chunk_rows, len(RECORDED) + 1))
-        self._wind = np.ascontiguousarray(wind.table, dtype=float)
         cfg = TssConfig()
-        cfg.library = str(binary(fmu)).encode()
-        cfg.guid = fmu.guid.encode()
-        cfg.resources = resource_uri(Path(fmu.directory) / "resources").encode()
-        cfg.n_real, cfg.real_vr, cfg.real_value = len(reals), self._u([vr[k] for k in reals]), self._d(list(reals.values()))
-        cfg.n_int, cfg.int_vr = len(ints), self._u([vr[k] for k in ints])
-        cfg.int_value = self._arr(C.c_int, list(ints.values()))
-        cfg.input_vr = self._u([vr[k] for k in BRIDGE_INPUTS])
-        cfg.sensor_vr = self._u([vr[k] for k in SENSORS])
-        for i, ch in enumerate(mixer.channels):
-            cfg.channel[i] = ch.servo - 1
-            cfg.zero[i], cfg.gain[i], cfg.lo[i], cfg.hi[i] = ch.zero, ch.gain, ch.lo, ch.hi
-            cfg.accept_lo[i], cfg.accept_hi[i] = ch.accept_lo, ch.accept_hi
-        cfg.n_wind, cfg.wind_dt = self._wind.shape[0], float(wind.dt)
-        cfg.wind = self._wind.ctypes.data_as(C.POINTER(D))
+        cfg.core = core_config(self._arrays, fmu, mixer, start, wind, SENSORS, self.rows, record_every)
         cfg.address, cfg.port = address.encode(), int(port)
-        cfg.n_rec, cfg.rec_vr = len(RECORDED), self._u([vr[k] for k in RECORDED])
-        cfg.rec, cfg.rec_capacity = self.rows.ctypes.data_as(C.POINTER(D)), chunk_rows
-        cfg.rec_every = max(1, int(record_every))
         if isinstance(spin_us, bool) or not isinstance(spin_us, int) or not 0 <= spin_us <= MAX_SPIN_US:
             raise BridgeError(f"spin_us = {spin_us!r} must be an integer from 0 to {MAX_SPIN_US} (microseconds)")
         cfg.spin_us = spin_us
@@ -150,17 +104,6 @@ class Bridge:
         if not self._h:
             raise BridgeError(err.value.decode(errors="replace"))
         self._st = TssStatus()
-
-    def _arr(self, ctype, xs: Sequence) -> C.Array:
-        a = (ctype * max(len(xs), 1))(*xs)
-        self._keep.append(a)
-        return a
-
-    def _u(self, xs: Sequence[int]) -> C.Array:
-        return self._arr(U, xs)
-
-    def _d(self, xs: Sequence[float]) -> C.Array:
-        return self._arr(D, xs)
 
     def serve(self, t_until: float, timeout: float, wall: float = 0.0) -> tuple[Served, np.ndarray]:
         """Serve packets until the FMU reaches ``t_until`` s, no packet came for ``timeout`` s, ArduPilot

@@ -48,7 +48,7 @@ static int exchange(Bridge *b, int s, struct sockaddr_in *to, uint32_t first, in
         packet(p, TSS_MAGIC16, 1200, first + (uint32_t)k, pwm, 16);
         sendto(s, (const char *)p, sizeof p, 0, (struct sockaddr *)to, sizeof *to);
     }
-    int rc = tss_serve(b, b->st.t + n / 1200.0 - 1e-9, 2.0, 0.0, st);
+    int rc = tss_serve(b, b->core.t + n / 1200.0 - 1e-9, 2.0, 0.0, st);
     if (rc != TSS_CHUNK_DONE && rc != TSS_RESTARTED) return -rc - 10;
     int got = 0;
     for (int k = 0; k < n; k++) {
@@ -67,39 +67,40 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: sitl_driver LIB GUID RESOURCE_URI PORT INPUT_VRS SENSOR_VRS RECORD_VRS\n");
         return 2;
     }
-    unsigned in_vr[TSS_N_INPUTS], sensor_vr[TSS_N_SENSORS], rec_vr[128];
-    EXPECT(parse_vrs(argv[5], in_vr, TSS_N_INPUTS) == TSS_N_INPUTS, "7 input value references");
+    unsigned in_vr[CORE_N_INPUTS], sensor_vr[TSS_N_SENSORS], rec_vr[128];
+    EXPECT(parse_vrs(argv[5], in_vr, CORE_N_INPUTS) == CORE_N_INPUTS, "7 input value references");
     EXPECT(parse_vrs(argv[6], sensor_vr, TSS_N_SENSORS) == TSS_N_SENSORS, "17 sensor value references");
     size_t n_rec = parse_vrs(argv[7], rec_vr, 128);
     double *rec = (double *)calloc(64 * (n_rec + 1), sizeof(double));
     double wind[6] = {0, 0, 0, 3, 0, 0};
     TssConfig cfg;
     memset(&cfg, 0, sizeof cfg);
-    cfg.library = argv[1]; cfg.guid = argv[2]; cfg.resources = argv[3];
-    cfg.input_vr = in_vr; cfg.sensor_vr = sensor_vr;
+    CoreConfig *c = &cfg.core;
+    c->library = argv[1]; c->guid = argv[2]; c->resources = argv[3];
+    c->input_vr = in_vr; c->n_out = TSS_N_SENSORS; c->out_vr = sensor_vr;
     const int channel[4] = {2, 3, 0, 1};
     for (int i = 0; i < 4; i++) {
-        cfg.channel[i] = channel[i];
-        cfg.zero[i] = i < 2 ? 1000.0 : 1500.0;
-        cfg.gain[i] = i == 0 ? -0.85 : i == 1 ? 0.85 : -0.001;
-        cfg.lo[i] = i == 0 ? -850.0 : i == 1 ? 0.0 : -0.5;
-        cfg.hi[i] = i == 0 ? 0.0 : i == 1 ? 850.0 : 0.5;
-        cfg.accept_lo[i] = 800.0; cfg.accept_hi[i] = 2200.0;
+        c->channel[i] = channel[i];
+        c->zero[i] = i < 2 ? 1000.0 : 1500.0;
+        c->gain[i] = i == 0 ? -0.85 : i == 1 ? 0.85 : -0.001;
+        c->lo[i] = i == 0 ? -850.0 : i == 1 ? 0.0 : -0.5;
+        c->hi[i] = i == 0 ? 0.0 : i == 1 ? 850.0 : 0.5;
+        c->accept_lo[i] = 800.0; c->accept_hi[i] = 2200.0;
     }
-    cfg.n_wind = 2; cfg.wind_dt = 0.05; cfg.wind = wind;
+    c->n_wind = 2; c->wind_dt = 0.05; c->wind = wind;
     cfg.address = "127.0.0.1"; cfg.port = atoi(argv[4]);
-    cfg.n_rec = n_rec; cfg.rec_vr = rec_vr; cfg.rec = rec; cfg.rec_capacity = 64; cfg.rec_every = 12;
+    c->n_rec = n_rec; c->rec_vr = rec_vr; c->rec = rec; c->rec_capacity = 64; c->rec_every = 12;
     char err[768];
 
     /* refused configurations: a missing binary, a bad address, a bad channel */
     TssConfig bad = cfg;
-    bad.library = "/nonexistent/TailSitter.so";
+    bad.core.library = "/nonexistent/TailSitter.so";
     EXPECT(tss_open(&bad, err, sizeof err) == NULL && strstr(err, "cannot load"), "missing binary");
     bad = cfg;
     bad.address = "not-an-address";
     EXPECT(tss_open(&bad, err, sizeof err) == NULL && strstr(err, "not an IPv4 address"), "bad address");
     bad = cfg;
-    bad.channel[2] = 40;
+    bad.core.channel[2] = 40;
     EXPECT(tss_open(&bad, err, sizeof err) == NULL && strstr(err, "not a servo output"), "bad channel");
 
     Bridge *b = tss_open(&cfg, err, sizeof err);
@@ -124,7 +125,7 @@ int main(int argc, char **argv) {
     unsigned char p[TSS_SIZE32];
     packet(p, TSS_MAGIC16, 1200, 599, hover, 16);
     sendto(s, (const char *)p, TSS_SIZE16, 0, (struct sockaddr *)&to, sizeof to);
-    EXPECT(tss_serve(b, b->st.t + 1e-3, 0.2, 0.0, &st) == TSS_TIMEOUT, "a repeat does not step");
+    EXPECT(tss_serve(b, b->core.t + 1e-3, 0.2, 0.0, &st) == TSS_TIMEOUT, "a repeat does not step");
     EXPECT(recv(s, reply, sizeof reply - 1, 0) > 0, "the repeat is answered");
     EXPECT(st.repeats == 1 && st.steps == 600, "one repeat");
     /* a restart */
@@ -134,21 +135,21 @@ int main(int argc, char **argv) {
     uint16_t hover32[32] = {1500, 1500, 1850, 1850};
     packet(p, TSS_MAGIC32, 1200, 1, hover32, 32);
     sendto(s, (const char *)p, TSS_SIZE32, 0, (struct sockaddr *)&to, sizeof to);
-    EXPECT(tss_serve(b, b->st.t + 1e-4, 1.0, 0.0, &st) == TSS_CHUNK_DONE && st.n_pwm == 32, "32 channels");
+    EXPECT(tss_serve(b, b->core.t + 1e-4, 1.0, 0.0, &st) == TSS_CHUNK_DONE && st.n_pwm == 32, "32 channels");
     EXPECT(recv(s, reply, sizeof reply - 1, 0) > 0, "the 32-channel packet is answered");
     /* refusals: each an error naming the problem; the bridge stays usable */
     packet(p, 4242, 1200, 2, hover, 16);
     sendto(s, (const char *)p, TSS_SIZE16, 0, (struct sockaddr *)&to, sizeof to);
-    EXPECT(tss_serve(b, b->st.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "magic 4242"), "bad magic");
+    EXPECT(tss_serve(b, b->core.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "magic 4242"), "bad magic");
     sendto(s, (const char *)p, 7, 0, (struct sockaddr *)&to, sizeof to);
-    EXPECT(tss_serve(b, b->st.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "7 bytes"), "short packet");
+    EXPECT(tss_serve(b, b->core.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "7 bytes"), "short packet");
     packet(p, TSS_MAGIC16, 0, 2, hover, 16);
     sendto(s, (const char *)p, TSS_SIZE16, 0, (struct sockaddr *)&to, sizeof to);
-    EXPECT(tss_serve(b, b->st.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "frame rate 0"), "rate 0");
+    EXPECT(tss_serve(b, b->core.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "frame rate 0"), "rate 0");
     const uint16_t wild[16] = {1500, 1500, 2500, 1850};
     packet(p, TSS_MAGIC16, 1200, 2, wild, 16);
     sendto(s, (const char *)p, TSS_SIZE16, 0, (struct sockaddr *)&to, sizeof to);
-    EXPECT(tss_serve(b, b->st.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "SERVO3"), "PWM range");
+    EXPECT(tss_serve(b, b->core.t + 1e-4, 1.0, 0.0, &st) == TSS_ERROR && strstr(st.error, "SERVO3"), "PWM range");
     EXPECT(exchange(b, s, &to, 2, 1, hover, &st, reply, sizeof reply) == 1, "still serving after refusals");
     /* the wall limit and the timeout */
     EXPECT(tss_serve(b, 1e9, 5.0, 0.05, &st) == TSS_WALL, "wall limit");
