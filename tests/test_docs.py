@@ -122,7 +122,7 @@ def test_readme_is_a_front_page() -> None:
     assert len(lines) <= 120, f"README.md has {len(lines)} lines: keep the front page short"
     assert not any(f"| `{n}` |" in README for n in ("mass", "omega1", "pos_n", "tau_omega"))
     sections = [ln for ln in lines if ln.startswith("## ")]
-    for s in ("## What it is", "## What it drops into", "## Flying ArduPilot against it (SITL)", "## Your own vehicle",
+    for s in ("## What it is", "## What it drops into", "## Flying ArduPilot or PX4 against it (SITL)", "## Your own vehicle",
               "## Where to read on"):
         assert s in sections, s
     linked = {(ROOT / t.partition("#")[0]).resolve() for t in LINK.findall(README) if not re.match(r"^[a-z]+://", t)}
