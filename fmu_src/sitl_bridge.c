@@ -60,6 +60,7 @@ typedef struct {
     uint64_t spin_hits;           /* packets read while spinning (cfg.spin_us) */
     uint64_t spin_misses;         /* ... the spin ran out and the wait went on in poll */
     uint64_t spin_ns;             /* time spent spinning (a core's time the spin costs) */
+    uint64_t cpu_ns;              /* the CPU time of the thread serving (all tsp/tss_serve calls) */
     size_t rec_rows;              /* rows recorded by the last tss_serve call */
     uint16_t pwm[32];             /* of the last packet */
     int n_pwm;
@@ -353,6 +354,7 @@ LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wa
     unsigned char buf[256];
     int rc = TSS_CHUNK_DONE;
     uint64_t wall_end = wall_s > 0 ? core_now_ns() + (uint64_t)(wall_s * 1e9) : 0;
+    uint64_t cpu0 = core_thread_cpu_ns();
     b->st.error[0] = '\0';
     b->core.rows = 0;
     while (b->core.t < t_until - 1e-12) {
@@ -372,6 +374,7 @@ LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wa
             break;
         }
     }
+    b->st.cpu_ns += core_thread_cpu_ns() - cpu0;
     b->st.t = b->core.t;
     b->st.rec_rows = b->core.rows;
     if (out) *out = b->st;

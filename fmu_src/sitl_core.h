@@ -79,6 +79,22 @@ static uint64_t core_now_ns(void) {
 #endif
 }
 
+/* The CPU time this thread has used (ns): what a bridge costs, whatever the other side does meanwhile (a send
+ * on the loopback can run the peer's wake-up, or the peer itself on a shared core, inside the call). */
+static uint64_t core_thread_cpu_ns(void) {
+#ifdef _WIN32
+    FILETIME created, ended, kernel, user;
+    if (!GetThreadTimes(GetCurrentThread(), &created, &ended, &kernel, &user)) return 0;
+    uint64_t k = ((uint64_t)kernel.dwHighDateTime << 32) | kernel.dwLowDateTime;
+    uint64_t u = ((uint64_t)user.dwHighDateTime << 32) | user.dwLowDateTime;
+    return (k + u) * 100u;
+#else
+    struct timespec ts;
+    if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0) return 0;
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+#endif
+}
+
 static const char *core_last(const Core *c) { return c->sink.last[0] ? c->sink.last : "no log message"; }
 
 /* The outputs cfg.out_vr into c->y, each finite (0, or -1 with the reason). */

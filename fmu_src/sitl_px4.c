@@ -75,6 +75,7 @@ typedef struct {
     uint64_t frames, answers, steps, gps_sent, state_sent;
     uint64_t busy_ns, fmu_ns, encode_ns, send_ns, wait_ns;
     uint64_t spin_hits, spin_misses, spin_ns;
+    uint64_t cpu_ns;              /* the CPU time of the thread serving (all tsp/tss_serve calls) */
     size_t rec_rows;              /* rows recorded by the last tsp_serve call */
     double controls[TSP_N_CONTROLS];   /* of PX4's last answer */
     int mode;                     /* its mode (bit 7: armed) */
@@ -561,6 +562,7 @@ LOOP_EXPORT Px4 *tsp_open(const TspConfig *cfg, char *err, size_t err_len) {
 LOOP_EXPORT int tsp_serve(Px4 *b, double t_until, double timeout_s, double wall_s, TspStatus *out) {
     int rc = TSP_CHUNK_DONE;
     uint64_t wall_end = wall_s > 0 ? core_now_ns() + (uint64_t)(wall_s * 1e9) : 0;
+    uint64_t cpu0 = core_thread_cpu_ns();
     b->st.error[0] = '\0';
     b->core.rows = 0;
     while (b->core.t < t_until - 1e-12) {
@@ -592,6 +594,7 @@ LOOP_EXPORT int tsp_serve(Px4 *b, double t_until, double timeout_s, double wall_
         b->sent = 0;
         b->st.busy_ns += core_now_ns() - t0;
     }
+    b->st.cpu_ns += core_thread_cpu_ns() - cpu0;
     b->st.t = b->core.t;
     b->st.rec_rows = b->core.rows;
     if (out) *out = b->st;

@@ -42,7 +42,8 @@ class TssStatus(C.Structure):
         ("t", D), ("frame_rate", D), ("frame_count", C.c_uint32),
         ("packets", C.c_uint64), ("steps", C.c_uint64), ("repeats", C.c_uint64), ("restarts", C.c_uint64),
         ("busy_ns", C.c_uint64), ("fmu_ns", C.c_uint64), ("json_ns", C.c_uint64), ("send_ns", C.c_uint64),
-        ("spin_hits", C.c_uint64), ("spin_misses", C.c_uint64), ("spin_ns", C.c_uint64), ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
+        ("spin_hits", C.c_uint64), ("spin_misses", C.c_uint64), ("spin_ns", C.c_uint64), ("cpu_ns", C.c_uint64),
+        ("rec_rows", C.c_size_t), ("pwm", C.c_uint16 * 32), ("n_pwm", C.c_int),
         ("inputs", D * 4), ("peer", C.c_char * 64), ("error", C.c_char * 768),
     ]
 
@@ -72,6 +73,7 @@ class Status:
     spin_hits: int                # packets read while spinning (spin_us > 0)
     spin_misses: int              # waits where the spin ran out and the bridge blocked
     spin_s: float                 # time spent spinning (what the spin costs of a core)
+    cpu_s: float                  # the CPU time of the bridge's thread while it served (its own cost)
     pwm: tuple[int, ...]
     inputs: tuple[float, float, float, float]
     peer: str
@@ -122,7 +124,7 @@ class Bridge:
         s = self._st
         return Status(s.t, s.frame_rate, s.frame_count, s.packets, s.steps, s.repeats, s.restarts, s.busy_ns * 1e-9,
                       s.fmu_ns * 1e-9, s.json_ns * 1e-9, s.send_ns * 1e-9, s.spin_hits, s.spin_misses,
-                      s.spin_ns * 1e-9, tuple(s.pwm[: s.n_pwm]), tuple(s.inputs),
+                      s.spin_ns * 1e-9, s.cpu_ns * 1e-9, tuple(s.pwm[: s.n_pwm]), tuple(s.inputs),
                       s.peer.decode(errors="replace"))
 
     def close(self) -> None:

@@ -61,7 +61,7 @@ class TspStatus(C.Structure):
     _fields_ = [
         ("t", D), ("frames", U64), ("answers", U64), ("steps", U64), ("gps_sent", U64), ("state_sent", U64),
         ("busy_ns", U64), ("fmu_ns", U64), ("encode_ns", U64), ("send_ns", U64), ("wait_ns", U64),
-        ("spin_hits", U64), ("spin_misses", U64), ("spin_ns", U64),
+        ("spin_hits", U64), ("spin_misses", U64), ("spin_ns", U64), ("cpu_ns", U64),
         ("rec_rows", C.c_size_t), ("controls", D * N_CONTROLS), ("mode", C.c_int),
         ("connected", C.c_int), ("locked", C.c_int), ("last_answer_us", U64), ("waiting_us", U64),
         ("inputs", D * 4), ("bad_crc", U64), ("skipped_bytes", U64), ("unknown", U64), ("others", U64),
@@ -93,6 +93,7 @@ class Px4Status:
     spin_hits: int
     spin_misses: int
     spin_s: float
+    cpu_s: float                  # the CPU time of the bridge's thread while it served (its own cost)
     controls: tuple[float, ...]
     armed: bool
     connected: bool
@@ -167,7 +168,7 @@ class Px4Bridge:
         s = self._st
         return Px4Status(s.t, s.answers, s.frames, s.steps, s.gps_sent, s.busy_ns * 1e-9, s.fmu_ns * 1e-9,
                          s.encode_ns * 1e-9, s.send_ns * 1e-9, s.wait_ns * 1e-9, s.spin_hits, s.spin_misses,
-                         s.spin_ns * 1e-9, tuple(s.controls), bool(s.mode & 128), bool(s.connected), bool(s.locked),
+                         s.spin_ns * 1e-9, s.cpu_ns * 1e-9, tuple(s.controls), bool(s.mode & 128), bool(s.connected), bool(s.locked),
                          s.waiting_us * 1e-6 - self.dt if s.waiting_us else math.nan, tuple(s.inputs),
                          s.skipped_bytes + s.bad_crc + s.unknown, s.peer.decode(errors="replace"))
 
