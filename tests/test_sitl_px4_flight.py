@@ -129,3 +129,16 @@ def test_identify_flight_reads_the_ulog_px4_wrote(px4_flight: Px4Flight, tmp_pat
     # THR_MDL_FAC, read from the log; the actuators at the control rate: SDLOG_PROFILE's high-rate topics)
     for name, rel in (("kf", 0.02), ("Cd0", 0.05), ("xi_m", 0.03), ("Cy0", 0.1), ("phi_mw_r", 0.1)):
         assert p[name] == pytest.approx(truth[name], rel=rel), name
+
+
+def test_the_viewer_opens_the_csv_and_px4_s_ulog_on_one_timeline(px4_flight: Px4Flight) -> None:
+    """`python -m viewer flight.csv flight.ulg`: both load; PX4's clock is the physics' (the log's time span lies
+    within the CSV's, its attitude in the wing frame, as the CSV's)."""
+    from viewer.loading import load_trajectory
+
+    csv, ulg = load_trajectory(px4_flight.csv), load_trajectory(px4_flight.ulg)
+    assert csv.n > 1000 and ulg.n > 1000
+    assert csv.t0 - 1.0 <= ulg.t0 and ulg.t1 <= csv.t1 + 1.0
+    assert ulg.duration > 0.6 * csv.duration
+    for c in ("quat_w", "pos_n", "phase", "omega1", "delta1"):
+        assert c in ulg.columns, c

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -30,6 +31,7 @@ PLANE_MODES: dict[int, str] = {
     24: "THERMAL", 25: "LOITERALTQLAND",
 }
 MODE_NUMBERS = {v: k for k, v in PLANE_MODES.items()}
+UDP_BUFFER = 8 * 2 ** 20   # bytes: the receive buffer asked for a UDP link (the kernel may grant less)
 
 
 @dataclass(frozen=True)
@@ -114,9 +116,14 @@ class Link:
     def _bind(self, host: str, port: int):  # type: ignore[no-untyped-def]
         try:
             with contextlib.redirect_stdout(io.StringIO()):
-                return mavutil.mavlink_connection(f"udpin:{host}:{port}", source_system=255)
+                conn = mavutil.mavlink_connection(f"udpin:{host}:{port}", source_system=255)
         except OSError as e:
             raise LinkError(f"cannot listen for {self.who}'s MAVLink on udp:{host}:{port}: {e.strerror or e}") from None
+        try:   # PX4's onboard link streams fast at many times real time: room for a burst the reader has not read
+            conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_BUFFER)
+        except (OSError, AttributeError):
+            pass
+        return conn
 
     def _connect(self, host: str, port: int, timeout: float):  # type: ignore[no-untyped-def]
         deadline = time.monotonic() + timeout
@@ -247,6 +254,12 @@ class Link:
             res = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] else str(result)
             raise LinkError(f"{self.who} refused {name}: {res}" + self._last_texts())
 
+    def send_command(self, cmd: int, params: Sequence[float] = ()) -> None:
+        """COMMAND_LONG without waiting for its answer."""
+        p = list(params) + [0.0] * (7 - len(params))
+        with self._sending:
+            self.conn.mav.command_long_send(self.dialect.system, self.dialect.component, cmd, 0, *p)
+
     def message_interval(self, msg_id: int, hz: float) -> None:
         self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), f"a {hz:g} Hz stream of message {msg_id}")
 
@@ -264,24 +277,36 @@ class Link:
             self.conn.mav.param_set_send(self.dialect.system, self.dialect.component, name.encode(), float(value),
                                          mavlink.MAV_PARAM_TYPE_REAL32)
 
-    def upload_mission(self, items: Sequence, sim_timeout: float = 20.0) -> None:
-        """Upload MISSION_ITEM_INT messages (pymavlink's mavwp items) by the mission protocol."""
+    def upload_mission(self, items: Sequence, sim_timeout: float = 60.0) -> None:
+        """Upload MISSION_ITEM_INT messages (pymavlink's mavwp items) by the mission protocol.  A message lost
+        either way (a UDP link) is no failure: when nothing comes for a simulated second, the last thing sent
+        (the count, or the last item) is sent again, which makes the autopilot ask again or acknowledge again."""
         with self._cond:
             self._mission.clear()
         sysid, comp = self.dialect.system, self.dialect.component
-        with self._sending:
-            self.conn.mav.mission_count_send(sysid, comp, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+
+        def send_count() -> None:
+            with self._sending:
+                self.conn.mav.mission_count_send(sysid, comp, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+
+        def send_item(i: int) -> None:
+            it = items[i]
+            with self._sending:
+                self.conn.mav.mission_item_int_send(sysid, comp, i, it.frame, it.command, 0 if i else 1, it.autocontinue,
+                                                    it.param1, it.param2, it.param3, it.param4, int(it.x), int(it.y),
+                                                    it.z, mavlink.MAV_MISSION_TYPE_MISSION)
+
+        resend: Callable[[], None] = send_count
+        resend()
         sent = 0
         t_end = self.clock() + sim_timeout
         while True:
-            if sent == 0:   # nothing asked yet: the count may be lost (UDP): say it again every simulated second
-                while not self.wait(lambda s: bool(self._mission), "", 1.0, quiet=True):
-                    if self.clock() > t_end:
-                        raise LinkError(f"timed out after {sim_timeout:g} s (simulated) waiting for {self.who}'s "
-                                        "mission requests" + self._last_texts())
-                    with self._sending:
-                        self.conn.mav.mission_count_send(sysid, comp, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
-            self.wait(lambda s: bool(self._mission), f"{self.who}'s mission requests", max(0.1, t_end - self.clock()))
+            while not self.wait(lambda s: bool(self._mission), "", 1.0, quiet=True):
+                if self.clock() > t_end:
+                    raise LinkError(f"timed out after {sim_timeout:g} s (simulated) in the mission upload: {self.who} "
+                                    f"asked for {sent} of {len(items)} items and did not acknowledge them"
+                                    + self._last_texts())
+                resend()
             with self._cond:
                 m = self._mission.pop(0)
             if m.get_type() == "MISSION_ACK":
@@ -294,11 +319,8 @@ class Link:
             i = m.seq
             if not 0 <= i < len(items):
                 raise LinkError(f"{self.who} asked for mission item {i} of {len(items)}")
-            it = items[i]
-            with self._sending:
-                self.conn.mav.mission_item_int_send(sysid, comp, i, it.frame, it.command, 0 if i else 1, it.autocontinue,
-                                                    it.param1, it.param2, it.param3, it.param4, int(it.x), int(it.y),
-                                                    it.z, mavlink.MAV_MISSION_TYPE_MISSION)
+            send_item(i)
+            resend = lambda i=i: send_item(i)  # noqa: E731
             sent = max(sent, i + 1)
 
     def close(self) -> None:

@@ -24,6 +24,10 @@ DEFAULT_PARAMS = "mavion-px4.params"
 DEFAULT_MISSION = "circuit.plan"
 MESSAGE_RATE = 10.0   # Hz (simulated) of HEARTBEAT, EXTENDED_SYS_STATE and MISSION_CURRENT: the phase of the rows
 START_PATIENCE = 20.0   # s (simulated): how long a refused mission start is asked again
+# the streams of PX4's onboard link the bridge does not read (turned off: SET_MESSAGE_INTERVAL -1)
+QUIET_STREAMS = (30, 105, 31, 33, 32, 331, 290, 291, 141, 83, 85, 36, 74, 111)
+# ATTITUDE, HIGHRES_IMU, ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ODOMETRY, ESC_INFO,
+# ESC_STATUS, ALTITUDE, ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED, SERVO_OUTPUT_RAW, VFR_HUD, TIMESYNC
 
 
 def _custom(main: int, sub: int = 0) -> int:
@@ -124,6 +128,10 @@ class Px4Autopilot:
     # --- the mission ------------------------------------------------------------------------------------
     def fly(self, link: Link, session: Session, items: list, cfg: Config) -> None:
         link.wait(lambda s: s.heartbeats > 0, "PX4's first heartbeat", 60.0)
+        # PX4's onboard link streams estimator and attitude messages at 30-50 Hz of simulated time, many times
+        # that in wall time: what the reader does not need is turned off, so that what it needs is not lost
+        for msg in QUIET_STREAMS:
+            link.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg, -1))
         for msg in (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_HEARTBEAT,
                     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT):
             try:   # (PX4 refuses a MISSION_CURRENT stream on its onboard link: it sends one on every change)
@@ -136,16 +144,19 @@ class Px4Autopilot:
         cfg.say(f"t = {session.t:6.1f} s: mission of {len(items)} items uploaded; mission mode, arming")
         # PX4 checks an uploaded mission's feasibility after it has acknowledged it, and its arming checks may
         # still be settling: a refusal is asked again, once a simulated second, for START_PATIENCE s
+        # (and a lost answer -- PX4's link is UDP -- is no failure when PX4 flies the mission: armed in it)
+        mission_mode = link.dialect.mode_number("AUTO.MISSION")
+        flying = lambda s: s.armed and s.mode == mission_mode  # noqa: E731
         deadline = session.t + START_PATIENCE
-        while True:
+        while not flying(link.state):
             try:
                 link.command(mavlink.MAV_CMD_MISSION_START, (0, len(items) - 1),
-                             "the mission start (MAV_CMD_MISSION_START)")
+                             "the mission start (MAV_CMD_MISSION_START)", sim_timeout=2.0)
                 break
             except LinkError as e:
-                if session.t > deadline or "refused" not in str(e):
+                if session.t > deadline or not ("refused" in str(e) or "timed out" in str(e)):
                     raise
-                link.wait(lambda s: False, "a second", 1.0, quiet=True)
+                link.wait(flying, "", 1.0, quiet=True)
         link.wait(lambda s: s.armed, "the vehicle to arm", 10.0)
 
     def serve(self, cfg: Config, session: Session) -> tuple[Link | None, Callable[[], None]]:
