@@ -164,35 +164,39 @@ static int mav_next(MavParser *ps, MavMessage *m) {
         if (ps->n < head) return 0;
         size_t sig = v2 && (ps->buf[2] & 0x01) ? 13 : 0;
         size_t total = head + len + 2 + sig;
-        if (ps->n < total) return 0;
         uint32_t msgid = v2 ? (uint32_t)ps->buf[7] | ((uint32_t)ps->buf[8] << 8) | ((uint32_t)ps->buf[9] << 16)
                             : ps->buf[5];
         int extra = mav_crc_extra(msgid);
-        int ok = 0;
-        if (extra >= 0) {
-            uint16_t crc = crc_block(ps->buf + 1, head - 1 + len, 0xFFFF);
-            crc = crc_accumulate((uint8_t)extra, crc);
-            ok = ps->buf[head + len] == (uint8_t)crc && ps->buf[head + len + 1] == (uint8_t)(crc >> 8);
-            if (ok && (int)len > mav_payload_len(msgid)) ok = 0;
-            if (!ok) {   /* not a frame after all (or a damaged one): resynchronise one byte on */
+        /* A header of a message the bridge does not read (or not a frame at all: its checksum cannot be told),
+         * or longer than the message it names, is passed over a byte at a time as soon as the header is in,
+         * without waiting for the bytes it announces (a frame inside it would need a valid checksum): in
+         * lockstep PX4 sends nothing more until it is answered, so a stray 0xFD or 0xFE before its answer
+         * would otherwise hold the answer back until the timeout (tests/c/sitl_px4_driver.c, "a stray long
+         * header"). */
+        if (extra < 0 || (int)len > mav_payload_len(msgid)) {
+            if (extra < 0)
+                ps->unknown++;
+            else
                 ps->bad_crc++;
-                memmove(ps->buf, ps->buf + 1, ps->n - 1);
-                ps->n -= 1;
-                continue;
-            }
-            m->msgid = msgid;
-            m->sysid = ps->buf[v2 ? 5 : 3];
-            m->compid = ps->buf[v2 ? 6 : 4];
-            m->len = (int)len;
-            memset(m->payload, 0, sizeof m->payload);
-            memcpy(m->payload, ps->buf + head, len);
-        } else {   /* a message the bridge does not read, or not a frame at all: its checksum cannot be
-                      told, so it is passed over a byte at a time (a frame inside it would need a valid checksum) */
-            ps->unknown++;
             memmove(ps->buf, ps->buf + 1, ps->n - 1);
             ps->n -= 1;
             continue;
         }
+        if (ps->n < total) return 0;
+        uint16_t crc = crc_block(ps->buf + 1, head - 1 + len, 0xFFFF);
+        crc = crc_accumulate((uint8_t)extra, crc);
+        if (ps->buf[head + len] != (uint8_t)crc || ps->buf[head + len + 1] != (uint8_t)(crc >> 8)) {
+            ps->bad_crc++;   /* not a frame after all (or a damaged one): resynchronise one byte on */
+            memmove(ps->buf, ps->buf + 1, ps->n - 1);
+            ps->n -= 1;
+            continue;
+        }
+        m->msgid = msgid;
+        m->sysid = ps->buf[v2 ? 5 : 3];
+        m->compid = ps->buf[v2 ? 6 : 4];
+        m->len = (int)len;
+        memset(m->payload, 0, sizeof m->payload);
+        memcpy(m->payload, ps->buf + head, len);
         ps->frames++;
         memmove(ps->buf, ps->buf + total, ps->n - total);
         ps->n -= total;

@@ -523,12 +523,22 @@ static int wait_answer(Px4 *b, double timeout_s, uint64_t wall_end) {
     return 0;
 }
 
+/* Reads everything PX4 sent and folds its messages: 0, TSP_CLOSED, TSP_ERROR.  The messages are taken after
+ * each read, before the next: a read fills the parser's buffer at most, and read_some drops a full one
+ * (PX4's messages beyond 4 KB before its first answer were dropped as garbage, its answer with them when it
+ * straddled the buffer's end: tests/c/sitl_px4_driver.c, "a flood of PX4's HEARTBEATs"). */
+static int take_all(Px4 *b) {
+    int r;
+    while ((r = read_some(b)) == 1)
+        if (take_messages(b) < 0) return TSP_ERROR;
+    if (r == TSP_CLOSED) return TSP_CLOSED;
+    return take_messages(b) < 0 ? TSP_ERROR : 0;
+}
+
 /* Before PX4's first answer: take whatever it sent, and let the frame last pace_s of wall time. */
 static int pace(Px4 *b, uint64_t wall_end) {
-    int r = read_some(b);
-    while (r == 1) r = read_some(b);
-    if (r == TSP_CLOSED) return TSP_CLOSED;
-    if (take_messages(b) < 0) return TSP_ERROR;
+    int r = take_all(b);
+    if (r) return r;
     if (b->st.locked) return 0;
     b->paced++;
     uint64_t due = b->pace_start_ns + (uint64_t)((double)b->paced * b->cfg.pace_s * 1e9);
@@ -536,10 +546,7 @@ static int pace(Px4 *b, uint64_t wall_end) {
     if (wall_end && due > wall_end) due = wall_end;
     if (due > now) {
         wait_fd(b->sock, POLLIN, (int)((due - now) / 1000000u));   /* (woken early by PX4's first answer) */
-        r = read_some(b);
-        while (r == 1) r = read_some(b);
-        if (r == TSP_CLOSED) return TSP_CLOSED;
-        if (take_messages(b) < 0) return TSP_ERROR;
+        return take_all(b);
     }
     return 0;
 }
