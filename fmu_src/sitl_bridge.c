@@ -74,6 +74,7 @@ typedef struct {
     Core core;
     Socket sock;
     int started;                  /* a packet was served since the last instantiation */
+    int started_net;              /* net_startup was called (net_cleanup at the close) */
     struct sockaddr_storage peer;
     socklen_t_ peer_len;
     char reply[TSS_REPLY_MAX];
@@ -269,36 +270,14 @@ LOOP_EXPORT Bridge *tss_open(const TssConfig *cfg, char *err, size_t err_len) {
         tss_close(b);
         return NULL;
     }
-#ifdef _WIN32
-    WSADATA wsa;
-    if (WSAStartup(MAKEWORD(2, 2), &wsa) != 0) {
-        snprintf(err, err_len, "WSAStartup failed");
+    if (net_startup(err, err_len)) {
         tss_close(b);
         return NULL;
     }
-#endif
-    struct sockaddr_in a;
-    memset(&a, 0, sizeof a);
-    a.sin_family = AF_INET;
-    a.sin_port = htons((unsigned short)cfg->port);
-    if (inet_pton(AF_INET, cfg->address, &a.sin_addr) != 1) {
-        snprintf(err, err_len, "%s is not an IPv4 address", cfg->address);
-        tss_close(b);
-        return NULL;
-    }
-    b->sock = socket(AF_INET, SOCK_DGRAM, 0);
-    if (b->sock == BAD_SOCKET || bind(b->sock, (struct sockaddr *)&a, sizeof a) != 0) {
-#ifdef _WIN32
-        const char *why = "bind failed (is another bridge or simulator using it?)";
-#else
-        const char *why = strerror(errno);
-#endif
-        snprintf(err, err_len, "cannot listen on UDP %s:%d: %s", cfg->address, cfg->port, why);
-        tss_close(b);
-        return NULL;
-    }
-    if (net_nonblocking(b->sock)) {   /* reads never block (the spin of next_packet); the waiting is poll's */
-        snprintf(err, err_len, "cannot make the UDP socket non-blocking");
+    b->started_net = 1;
+    /* reads never block (the spin of next_packet); the waiting is poll's */
+    b->sock = net_open(SOCK_DGRAM, cfg->address, cfg->port, err, err_len);
+    if (b->sock == BAD_SOCKET) {
         tss_close(b);
         return NULL;
     }
@@ -384,9 +363,7 @@ LOOP_EXPORT int tss_serve(Bridge *b, double t_until, double timeout_s, double wa
 LOOP_EXPORT void tss_close(Bridge *b) {
     if (!b) return;
     if (b->sock != BAD_SOCKET) close_socket(b->sock);
-#ifdef _WIN32
-    WSACleanup();
-#endif
+    if (b->started_net) net_cleanup();
     core_close(&b->core);
     free(b);
 }

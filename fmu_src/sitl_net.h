@@ -36,6 +36,8 @@ typedef socklen_t socklen_t_;
 
 #include <math.h>
 #include <stdint.h>
+#include <stdio.h>
+#include <string.h>
 
 static int net_nonblocking(Socket s) {
 #ifdef _WIN32
@@ -77,6 +79,57 @@ static int net_wait_ms(double timeout_s, uint64_t now_ns, uint64_t wall_end_ns) 
         if (left < s) s = left;
     }
     return s <= 0.0 ? 0 : (int)ceil(s * 1000.0);
+}
+
+/* A non-blocking socket on address:port: UDP bound (SOCK_DGRAM) or TCP listening (SOCK_STREAM, SO_REUSEADDR so
+ * that a previous run's connection in TIME_WAIT is no obstacle); BAD_SOCKET with the reason in err.  (On Windows
+ * the caller has called WSAStartup.) */
+static Socket net_open(int type, const char *address, int port, char *err, size_t err_len) {
+    const char *kind = type == SOCK_DGRAM ? "UDP" : "TCP";
+    struct sockaddr_in a;
+    memset(&a, 0, sizeof a);
+    a.sin_family = AF_INET;
+    a.sin_port = htons((unsigned short)port);
+    if (inet_pton(AF_INET, address, &a.sin_addr) != 1) {
+        snprintf(err, err_len, "%s is not an IPv4 address", address);
+        return BAD_SOCKET;
+    }
+    Socket s = socket(AF_INET, type, 0);
+    int one = 1;
+    if (s != BAD_SOCKET && type == SOCK_STREAM) setsockopt(s, SOL_SOCKET, SO_REUSEADDR, (const char *)&one, sizeof one);
+    if (s == BAD_SOCKET || bind(s, (struct sockaddr *)&a, sizeof a) != 0 ||
+        (type == SOCK_STREAM && listen(s, 1) != 0) || net_nonblocking(s)) {
+#ifdef _WIN32
+        const char *why = "bind failed (is another bridge or simulator using it?)";
+#else
+        const char *why = strerror(errno);
+#endif
+        snprintf(err, err_len, "cannot listen on %s %s:%d: %s", kind, address, port, why);
+        if (s != BAD_SOCKET) close_socket(s);
+        return BAD_SOCKET;
+    }
+    return s;
+}
+
+/* WSAStartup on Windows (0, or -1 with the reason in err); nothing elsewhere.  net_cleanup undoes it. */
+static int net_startup(char *err, size_t err_len) {
+#ifdef _WIN32
+    WSADATA wsa;
+    if (WSAStartup(MAKEWORD(2, 2), &wsa) != 0) {
+        snprintf(err, err_len, "WSAStartup failed");
+        return -1;
+    }
+#else
+    (void)err;
+    (void)err_len;
+#endif
+    return 0;
+}
+
+static void net_cleanup(void) {
+#ifdef _WIN32
+    WSACleanup();
+#endif
 }
 
 #endif

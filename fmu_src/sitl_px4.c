@@ -102,6 +102,7 @@ typedef struct {
     Rng rng;
     uint8_t seq;
     int sent;                     /* the HIL_SENSOR of the current t is sent */
+    int started_net;              /* net_startup was called (net_cleanup at the close) */
     uint64_t pace_start_ns, paced;
     double bias[3];               /* the GPS position bias, m (N, E, D) */
     uint8_t frame[3 * MAV_MAX_FRAME];
@@ -527,35 +528,13 @@ LOOP_EXPORT Px4 *tsp_open(const TspConfig *cfg, char *err, size_t err_len) {
         memset(b->core.y, 0, 12 * sizeof b->core.y[0]);
         b->core.y[3] = 9.81;
     }
-#ifdef _WIN32
-    WSADATA wsa;
-    if (WSAStartup(MAKEWORD(2, 2), &wsa) != 0) {
-        snprintf(err, err_len, "WSAStartup failed");
+    if (net_startup(err, err_len)) {
         tsp_close(b);
         return NULL;
     }
-#endif
-    struct sockaddr_in a;
-    memset(&a, 0, sizeof a);
-    a.sin_family = AF_INET;
-    a.sin_port = htons((unsigned short)cfg->port);
-    if (inet_pton(AF_INET, cfg->address, &a.sin_addr) != 1) {
-        snprintf(err, err_len, "%s is not an IPv4 address", cfg->address);
-        tsp_close(b);
-        return NULL;
-    }
-    b->listener = socket(AF_INET, SOCK_STREAM, 0);
-    int one = 1;
-    if (b->listener != BAD_SOCKET)
-        setsockopt(b->listener, SOL_SOCKET, SO_REUSEADDR, (const char *)&one, sizeof one);
-    if (b->listener == BAD_SOCKET || bind(b->listener, (struct sockaddr *)&a, sizeof a) != 0 ||
-        listen(b->listener, 1) != 0 || net_nonblocking(b->listener)) {
-#ifdef _WIN32
-        const char *why = "bind failed (is another bridge or simulator using it?)";
-#else
-        const char *why = strerror(errno);
-#endif
-        snprintf(err, err_len, "cannot listen on TCP %s:%d: %s", cfg->address, cfg->port, why);
+    b->started_net = 1;
+    b->listener = net_open(SOCK_STREAM, cfg->address, cfg->port, err, err_len);
+    if (b->listener == BAD_SOCKET) {
         tsp_close(b);
         return NULL;
     }
@@ -612,9 +591,7 @@ LOOP_EXPORT void tsp_close(Px4 *b) {
     if (!b) return;
     if (b->sock != BAD_SOCKET) close_socket(b->sock);
     if (b->listener != BAD_SOCKET) close_socket(b->listener);
-#ifdef _WIN32
-    WSACleanup();
-#endif
+    if (b->started_net) net_cleanup();
     core_close(&b->core);
     free(b);
 }

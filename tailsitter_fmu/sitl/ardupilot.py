@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .process import die_with_parent
+from .core import Home
+from .process import AutopilotProcess, die_with_parent
 
 ENV_BINARY = "TAILSITTER_ARDUPLANE"  # the user's ArduPlane SITL binary, when --ardupilot is not given
 # where this project's machines keep the ArduPlane V4.5.7 SITL build (tests and CI use it): shared/ardupilot/
@@ -68,17 +68,6 @@ def find_binary(path: str | Path | None = None) -> Path:
                          f"build/sitl/bin/arduplane, or set ${ENV_BINARY}")
 
 
-@dataclass(frozen=True)
-class Home:
-    lat: float = 43.565   # deg (Toulouse, ISAE-SUPAERO: the MAVion's home)
-    lon: float = 1.475    # deg
-    alt: float = 150.0    # m above mean sea level
-    heading: float = 0.0  # deg
-
-    def arg(self) -> str:
-        return f"{self.lat:.7f},{self.lon:.7f},{self.alt:g},{self.heading:g}"
-
-
 def ports(instance: int) -> tuple[int, int]:
     """(MAVLink TCP port, JSON UDP port) of SITL instance ``-I instance``."""
     return MAVLINK_PORT + PORTS_PER_INSTANCE * instance, JSON_PORT + PORTS_PER_INSTANCE * instance
@@ -98,7 +87,7 @@ def bound_ports(instance: int) -> list[tuple[int, int]]:
 
 
 @dataclass
-class ArduPilot:
+class ArduPilot(AutopilotProcess):
     """One ArduPlane SITL process (start it with :meth:`start`; always :meth:`stop` it)."""
 
     binary: Path
@@ -122,6 +111,10 @@ class ArduPilot:
     def console(self) -> Path:
         return self.workdir / "arduplane.log"
 
+    @property
+    def label(self) -> str:
+        return f"ArduPilot ({self.binary.name})"
+
     def command(self) -> list[str]:
         return [str(self.binary), "--model", f"JSON:{self.bridge_address}", "--speedup", f"{self.speedup:g}",
                 "--defaults", ",".join(str(d) for d in self.defaults), "-I", str(self.instance),
@@ -139,51 +132,15 @@ class ArduPilot:
         finally:
             out.close()
 
-    @property
-    def pid(self) -> int | None:
-        return self.proc.pid if self.proc is not None else None
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def tail(self, lines: int = 8) -> str:
-        """The last lines ArduPilot printed (for error messages)."""
-        try:
-            text = self.console.read_text(errors="replace")
-        except OSError:
-            return ""
-        return "\n".join(text.strip().splitlines()[-lines:])
-
-    def died(self) -> str:
-        """Why the process is gone (its exit status and last output)."""
-        code = self.proc.returncode if self.proc is not None else None
-        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
-        tail = self.tail()
-        return f"ArduPilot ({self.binary.name}) stopped ({how})" + (f"; it printed:\n{tail}" if tail else "")
-
-    def _signal(self, hard: bool) -> None:
-        """SIGTERM (SIGKILL when ``hard``) to the process group (terminate/kill on Windows)."""
-        p = self.proc
-        assert p is not None
-        try:
-            if sys.platform == "win32" and hard:
-                p.kill()
-            elif sys.platform == "win32":
-                p.terminate()
-            else:
-                os.killpg(p.pid, signal.SIGKILL if hard else signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-
     def stop(self, grace: float = 1.0) -> None:
         """SIGTERM, then (after ``grace`` s) SIGKILL of the process group; waits for it."""
         p = self.proc
         if p is None or p.poll() is not None:
             return
-        self._signal(hard=False)
+        self.signal_group(hard=False)
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline and p.poll() is None:
             time.sleep(0.02)
         if p.poll() is None:
-            self._signal(hard=True)
+            self.signal_group(hard=True)
         p.wait(timeout=10)

@@ -46,6 +46,20 @@ class Served(enum.IntEnum):
 
 
 @dataclass(frozen=True)
+class Home:
+    """Where a SITL flight starts (both autopilots): the home the autopilot is given and the bridge's origin."""
+
+    lat: float = 43.565   # deg (Toulouse, ISAE-SUPAERO: the MAVion's home)
+    lon: float = 1.475    # deg
+    alt: float = 150.0    # m above mean sea level
+    heading: float = 0.0  # deg
+
+    def arg(self) -> str:
+        """LAT,LON,ALT,HDG, as ArduPilot's --home and the command line take it."""
+        return f"{self.lat:.7f},{self.lon:.7f},{self.alt:g},{self.heading:g}"
+
+
+@dataclass(frozen=True)
 class Wind:
     """The wind of a flight: rows (wind_n, wind_e, wind_d) at t = k dt, m/s (held after the last)."""
 

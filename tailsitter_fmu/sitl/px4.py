@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -35,7 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .process import die_with_parent
+from .process import AutopilotProcess, die_with_parent
 from .instances import TCP, UDP
 
 ENV_BUILD = "TAILSITTER_PX4"   # the user's PX4 SITL build, when --px4 is not given
@@ -123,7 +122,7 @@ def params_env(params: Mapping[str, float | int]) -> dict[str, str]:
 
 
 @dataclass
-class Px4:
+class Px4(AutopilotProcess):
     """One PX4 SITL process (start it with :meth:`start`; always :meth:`stop` it)."""
 
     build: Build
@@ -149,6 +148,10 @@ class Px4:
     @property
     def console(self) -> Path:
         return self.workdir / "px4.log"
+
+    @property
+    def label(self) -> str:
+        return f"PX4 ({self.build.binary.name})"
 
     @property
     def rootfs(self) -> Path:
@@ -191,25 +194,6 @@ class Px4:
         finally:
             out.close()
 
-    @property
-    def pid(self) -> int | None:
-        return self.proc.pid if self.proc is not None else None
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def tail(self, lines: int = 8) -> str:
-        """The last lines PX4 printed (for error messages), a line repeated in a row shown once with its count."""
-        from .console import tail_lines
-
-        return tail_lines(self.console, lines)
-
-    def died(self) -> str:
-        code = self.proc.returncode if self.proc is not None else None
-        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
-        tail = self.tail()
-        return f"PX4 ({self.build.binary.name}) stopped ({how})" + (f"; it printed:\n{tail}" if tail else "")
-
     def shutdown(self) -> None:
         """Ask PX4 to shut down (px4-shutdown through its socket; the simulator must keep stepping)."""
         if not self.alive():
@@ -218,17 +202,6 @@ class Px4:
         try:
             subprocess.run(cmd, cwd=self.rootfs, stdin=subprocess.DEVNULL, capture_output=True, timeout=5.0)
         except (OSError, subprocess.TimeoutExpired):
-            pass
-
-    def _signal(self, sig: int) -> None:
-        p = self.proc
-        assert p is not None
-        try:
-            if sys.platform == "win32":
-                p.kill()
-            else:
-                os.killpg(p.pid, sig)
-        except ProcessLookupError:
             pass
 
     def stop(self, grace: float = 3.0) -> None:
@@ -241,7 +214,7 @@ class Px4:
             while time.monotonic() < deadline and p.poll() is None:
                 time.sleep(0.02)
             if p.poll() is None:
-                self._signal(signal.SIGKILL if sys.platform != "win32" else 9)
+                self.signal_group(hard=True)
             p.wait(timeout=10)
         if p is not None:
             for f in lock_files(self.instance):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..simulation import Unpacked
-from .core import RECORDED, Arrays, BridgeError, CoreConfig, Served, Wind, core_config, library
+from .core import RECORDED, Arrays, BridgeError, CoreConfig, Home, Served, Wind, core_config, library
 from .mixer import Mixer
 from .sensors import Sensors
 
@@ -30,14 +30,6 @@ SENSORS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "pos_n
            "vel_n", "vel_e", "vel_d", "quat_w", "quat_x", "quat_y", "quat_z")
 N_CONTROLS = 16
 _RESULT = {0: Served.CHUNK_DONE, 1: Served.TIMEOUT, 2: Served.CLOSED, 3: Served.WALL, -1: Served.ERROR}
-
-
-@dataclass(frozen=True)
-class Home:
-    lat: float = 43.565   # deg (Toulouse, ISAE-SUPAERO: the MAVion's home)
-    lon: float = 1.475    # deg
-    alt: float = 150.0    # m above mean sea level
-    heading: float = 0.0  # deg
 
 
 class TspConfig(C.Structure):

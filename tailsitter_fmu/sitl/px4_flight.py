@@ -17,7 +17,7 @@ from .instances import TCP, UDP, port_free
 from .mavlink import Dialect, Link, LinkError, mavlink
 from .mixer import Mixer, load_px4_mixer
 from .px4 import MAX_INSTANCE, ONBOARD_REMOTE, SIM_PORT, Build, Px4, bound_ports, find_build
-from .px4_bridge import Home, Px4Bridge
+from .px4_bridge import Px4Bridge
 from .session import Session
 
 DEFAULT_PARAMS = "mavion-px4.params"
@@ -105,7 +105,7 @@ class Px4Autopilot:
         env, home = cfg.environment, cfg.home
         mag = field(home.lat, home.lon, home.alt, env.sensors.mag_year).ned
         return Px4Bridge(u, cfg.loop_library, mixer, start, wind_table(env), mag, port=SIM_PORT + cfg.instance,
-                         home=Home(home.lat, home.lon, home.alt, home.heading), sensors=env.sensors,
+                         home=home, sensors=env.sensors,
                          record_every=record_every, spin_us=cfg.spin_us)
 
     def idle_reason(self, bridge: object, timeout: float) -> str | None:
