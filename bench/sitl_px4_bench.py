@@ -89,7 +89,7 @@ def standing(seconds: float, work: Path, u, lib: Path, instance: int, null: bool
 
 
 def mission(work: Path, lib: Path, fmu: Path, instance: int) -> dict:
-    cfg = flight.Config(fmu=fmu, loop_library=lib, autopilot="px4", mission=flight.data_file("circuit.plan"),
+    cfg = flight.Config(fmu=fmu, loop_library=lib, autopilot="px4", speedup=0.0, mission=flight.data_file("circuit.plan"),
                         instance=instance, out=work / "mission.csv", say=lambda s: None)
     t0 = time.monotonic()
     res = flight.run(cfg)

@@ -66,6 +66,8 @@ typedef struct {
     uint64_t seed;
     int sysid, compid;            /* of the bridge's messages */
     int spin_us;                  /* waiting for PX4's answer: spin this long on non-blocking reads first */
+    double speed;                 /* once PX4 answers: simulated seconds per wall second at most (1: real time,
+                                     PX4_SIM_SPEED_FACTOR's sense); 0: as fast as PX4 answers */
     int null_model;               /* benchmarks only (bench/sitl_px4_bench.py): no FMU step, the vehicle stands
                                      still (the cheapest backend there is: PX4's own limit) */
 } TspConfig;
@@ -104,6 +106,9 @@ typedef struct {
     int sent;                     /* the HIL_SENSOR of the current t is sent */
     int started_net;              /* net_startup was called (net_cleanup at the close) */
     uint64_t pace_start_ns, paced;
+    uint64_t speed_wall0;         /* the wall time (ns) and the FMU time at which cfg.speed's clock started */
+    double speed_t0;
+    int speed_started;
     double bias[3];               /* the GPS position bias, m (N, E, D) */
     uint8_t frame[3 * MAV_MAX_FRAME];
     TspStatus st;
@@ -482,6 +487,34 @@ static int pace(Px4 *b, uint64_t wall_end) {
     return 0;
 }
 
+/* Once PX4 answers, at most cfg.speed simulated seconds per wall second: the next frame waits until its wall
+ * time (taking what PX4 sends meanwhile).  Behind by more than a second (a slow machine), the clock starts again
+ * instead of catching up in a burst. */
+static int keep_speed(Px4 *b, uint64_t wall_end) {
+    if (!(b->cfg.speed > 0.0) || !b->st.locked) return 0;
+    uint64_t now = core_now_ns();
+    if (!b->speed_started) {
+        b->speed_started = 1;
+        b->speed_wall0 = now;
+        b->speed_t0 = b->core.t;
+        return 0;
+    }
+    uint64_t due = b->speed_wall0 + (uint64_t)((b->core.t - b->speed_t0) / b->cfg.speed * 1e9);
+    if (wall_end && due > wall_end) due = wall_end;
+    if (now > due + 1000000000u) {
+        b->speed_wall0 = now;
+        b->speed_t0 = b->core.t;
+        return 0;
+    }
+    while (due > now + 500000u) {
+        net_wait(b->sock, 0, (int)((due - now + 999999u) / 1000000u));
+        int r = take_all(b);
+        if (r) return r;
+        now = core_now_ns();
+    }
+    return 0;
+}
+
 /* The controls of PX4's last answer into the model's inputs (0 or TSP_ERROR naming the output). */
 static int mix(Px4 *b) {
     int r = core_mix(&b->core, b->st.controls, TSP_N_CONTROLS);
@@ -512,9 +545,10 @@ LOOP_EXPORT Px4 *tsp_open(const TspConfig *cfg, char *err, size_t err_len) {
     }
     b->cfg = *cfg;
     b->listener = b->sock = BAD_SOCKET;
-    if (!(cfg->dt > 0.0 && cfg->dt <= 0.1) || cfg->gps_every < 1 || cfg->state_every < 0 || !(cfg->pace_s >= 0.0)) {
-        snprintf(err, err_len, "bad frame settings: dt %g s, gps_every %d, state_every %d, pace %g s", cfg->dt,
-                 cfg->gps_every, cfg->state_every, cfg->pace_s);
+    if (!(cfg->dt > 0.0 && cfg->dt <= 0.1) || cfg->gps_every < 1 || cfg->state_every < 0 || !(cfg->pace_s >= 0.0)
+        || !(cfg->speed >= 0.0 && cfg->speed <= 1e6)) {
+        snprintf(err, err_len, "bad frame settings: dt %g s, gps_every %d, state_every %d, pace %g s, speed %g",
+                 cfg->dt, cfg->gps_every, cfg->state_every, cfg->pace_s, cfg->speed);
         free(b);
         return NULL;
     }
@@ -579,6 +613,7 @@ LOOP_EXPORT int tsp_serve(Px4 *b, double t_until, double timeout_s, double wall_
         b->st.steps++;
         b->sent = 0;
         b->st.busy_ns += core_now_ns() - t0;
+        if ((rc = keep_speed(b, wall_end)) != 0) break;
     }
     b->st.cpu_ns += core_thread_cpu_ns() - cpu0;
     b->st.t = b->core.t;

@@ -190,8 +190,8 @@ def lags_csv(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 SWAPPED_MAP = "[omega1]\nmotor = 2\nomega_at_max = 850.0\ndirection = -1\n[omega2]\nmotor = 1\nomega_at_max = 850.0\n" \
-              "direction = 1\n[delta1]\nservo = 1\ndeflection = 0.5\nsign = 1\n[delta2]\nservo = 2\n" \
-              "deflection = 0.5\nsign = 1\n"
+              "direction = 1\n[delta1]\nservo = 1\ndeflection = 0.5\nsign = -1\n[delta2]\nservo = 2\n" \
+              "deflection = 0.5\nsign = -1\n"
 # |estimate / truth - 1| from the PX4 log of the lags flight (measured: 3 to 14 times below each bound)
 PX4_TOL = dict(Cd0=1e-3, Cy0=1e-3, Cla=2e-2, ac_offset=1e-2, xi_f=3e-2, kf=1e-3, xi_m=2e-3, km=5e-2, phi_mw_p=5e-2,
                phi_mw_r=1e-3, Jxx=4e-2, Jyy=2e-3, Jzz=2e-3)

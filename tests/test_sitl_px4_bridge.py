@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import socket
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -70,9 +71,9 @@ class Flight:
     """A bridge and a fake PX4 answering every HIL_SENSOR with ``controls`` (from the ``lock``-th on)."""
 
     def __init__(self, unpacked, loop_lib: Path, start: dict[str, float], k: int = 0, sensors: Sensors = QUIET,
-                 mixer=None, pace: float | None = None) -> None:  # type: ignore[no-untyped-def]
+                 mixer=None, pace: float | None = None, speed: float = 0.0) -> None:  # type: ignore[no-untyped-def]
         self.b = Px4Bridge(unpacked, loop_lib, mixer or load_px4_mixer(), start, Wind.calm(), MAG, port=port(k),
-                           home=HOME, sensors=sensors, record_every=1, chunk_rows=4096, pace=pace)
+                           home=HOME, sensors=sensors, record_every=1, chunk_rows=4096, pace=pace, speed=speed)
         self.px4: FakePx4 | None = None
 
     def connect(self) -> FakePx4:
@@ -272,6 +273,25 @@ def test_before_px4_answers_the_bridge_does_not_wait_then_it_steps_once_per_answ
     # no answer: the controls were zero (motors stopped); then 30 % from the first answer on (it may reach the
     # bridge while it paces the next frame)
     assert np.all(rows[:20, COL["omega2"]] == 0.0) and np.all(rows[22:, COL["omega2"]] == pytest.approx(255.0))
+
+
+def test_at_a_speed_the_frames_of_the_answered_time_keep_to_the_wall_clock(unpacked, loop_lib) -> None:
+    """``speed`` (--speedup; 1 when serving): once PX4 answers, 100 frames (0.4 s simulated) at 2x real time
+    last at least 0.2 s of wall time less a frame (the pace's clock starts at the first answered frame), still
+    one step per answer; a speed outside 0 to 1e6 is refused."""
+    f = Flight(unpacked, loop_lib, standing(), speed=2.0)
+    try:
+        f.connect()
+        t0 = time.monotonic()
+        sensors, _ = f.fly(100, controls=(0.3, 0.3))
+        wall = time.monotonic() - t0
+        st = f.b.status
+    finally:
+        f.close()
+    assert st.steps == 100 and st.packets == 100
+    assert wall >= 0.2 - 2 * DT / 2.0, wall   # (a slow machine only makes it longer)
+    with pytest.raises(BridgeError, match="speed -1"):
+        Flight(unpacked, loop_lib, standing(), speed=-1.0)
 
 
 def test_the_mixer_turns_px4_s_outputs_into_the_model_s_inputs(unpacked, loop_lib) -> None:

@@ -48,6 +48,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     x.add_argument("--mission", metavar="FILE", help="fly this mission unattended (a QGroundControl .plan or a QGC "
                    "WPL 110 waypoint file; 'circuit': the shipped VTOL take-off, transition, circuit and VTOL landing)")
+    x.add_argument("--speedup", type=float, default=None, metavar="X",
+                   help="simulated seconds per wall second at most (PX4_SIM_SPEED_FACTOR's sense; default: as fast "
+                   "as PX4 answers with --mission, 1 when serving or with --live)")
     x.add_argument("--px4", metavar="PATH", help="PX4 SITL build: a PX4 checkout's build/px4_sitl_default (or the "
                    "checkout), or its bin/px4 (default: $TAILSITTER_PX4, or the shared build beside the checkout)")
     x.add_argument("--defaults", action="append", default=[], metavar="PARAMS",
@@ -175,11 +178,14 @@ def run(args: argparse.Namespace) -> int:
     rate = 1200.0 if autopilot == "ardupilot" else 250.0
     if args.record_rate > rate:
         raise UserError(f"--record-rate {args.record_rate:g} Hz: at most the physics rate, {rate:g} Hz")
-    speedup = 100.0
-    if autopilot == "ardupilot":
-        speedup = args.speedup if args.speedup is not None else (1.0 if args.live else 100.0)
-        if not (math.isfinite(speedup) and 0 < speedup <= 10000):
-            raise UserError(f"--speedup {speedup:g} must be within 0 to 10000")
+    if args.speedup is not None and not (math.isfinite(args.speedup) and 0 < args.speedup <= 10000):
+        raise UserError(f"--speedup {args.speedup:g} must be within 0 to 10000")
+    if args.speedup is not None:
+        speedup = args.speedup
+    elif autopilot == "ardupilot":
+        speedup = 1.0 if args.live else 100.0
+    else:   # (PX4 in lockstep: 0 is as fast as it answers; a user serving it, or watching, flies in real time)
+        speedup = 1.0 if args.live or args.mission is None else 0.0
     try:
         env = env_mod.with_wind(env_mod.load_environment(args.settings), args.wind, args.wind_from)
         params: dict[str, float] = {}

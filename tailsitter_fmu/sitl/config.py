@@ -40,7 +40,8 @@ class Config:
     environment: Environment = field(default_factory=Environment)
     params: dict[str, float] = field(default_factory=dict)   # FMU parameter overrides
     instance: int = 0
-    speedup: float = 100.0                   # ArduPilot's --speedup (PX4 runs in lockstep as fast as it goes)
+    speedup: float = 100.0                   # ArduPilot's --speedup; PX4's bridge: simulated s per wall s at most
+                                             # (0: as fast as PX4 answers)
     home: Home = field(default_factory=Home)
     record_rate: float = 100.0               # Hz
     time_limit: float = 900.0                # s of simulated time for the whole mission

@@ -94,7 +94,8 @@ class Link:
 
     def __init__(self, port: int, clock: Callable[[], float], alive: Callable[[], bool],
                  connect_timeout: float = 30.0, host: str = "127.0.0.1",
-                 guard: Callable[[], None] | None = None, dialect: Dialect = ARDUPILOT, udp: bool = False) -> None:
+                 guard: Callable[[], None] | None = None, dialect: Dialect = ARDUPILOT, udp: bool = False,
+                 peer: int | None = None) -> None:
         self.clock = clock          # simulated time, s
         self.alive = alive          # is the autopilot still running?
         self.guard = guard          # raises to end any wait (the bridge stopped, no packets)
@@ -107,13 +108,16 @@ class Link:
         self._stop = threading.Event()
         self._last_heartbeat = -math.inf
         self._sending = threading.Lock()   # pymavlink's encoder is not thread-safe (sequence numbers, buffer)
-        self.conn = self._bind(host, port) if udp else self._connect(host, port, connect_timeout)
+        self.conn = self._bind(host, port, peer) if udp else self._connect(host, port, connect_timeout)
         self.closed_by_peer = False
         self.conn.handle_eof = self.conn.handle_disconnect = self._peer_closed   # (pymavlink prints, reconnects)
         self._thread = threading.Thread(target=self._read, name="mavlink-reader", daemon=True)
         self._thread.start()
 
-    def _bind(self, host: str, port: int):  # type: ignore[no-untyped-def]
+    def _bind(self, host: str, port: int, peer: int | None):  # type: ignore[no-untyped-def]
+        """Listen on udp ``port``; ``peer``: the autopilot's own port, where what is sent goes before the
+        autopilot has said anything (PX4's link then answers to this port, whatever its start script's
+        remote port: 14549 for every instance above 9)."""
         try:
             with contextlib.redirect_stdout(io.StringIO()):
                 conn = mavutil.mavlink_connection(f"udpin:{host}:{port}", source_system=255)
@@ -123,6 +127,9 @@ class Link:
             conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_BUFFER)
         except (OSError, AttributeError):
             pass
+        if peer is not None:   # (pymavlink's udpin sends to the addresses it has heard from)
+            conn.clients.add((host, peer))
+            conn.clients_last_alive[(host, peer)] = time.time()
         return conn
 
     def _connect(self, host: str, port: int, timeout: float):  # type: ignore[no-untyped-def]

@@ -16,7 +16,8 @@ bridge makes those links in the scratch directory (a build copied without its li
 
 PX4 connects to TCP 4560 + N (the bridge listens there) and blocks its start-up until the first
 HIL_SENSOR; its MAVLink links are UDP 18570 + N (ground station, sending to 14550), 14580 + N (onboard,
-sending to 14540 + N: the bridge's link listens there), 14280 + N and 13030 + N.  It stops with
+sending to 14540 + N, or 14549 for every N above 9: the bridge's link listens on 14540 + N and speaks first,
+to 14580 + N, so that PX4 answers there), 14280 + N and 13030 + N.  It stops with
 ``px4-shutdown --instance N`` while the bridge keeps stepping it; SIGTERM does nothing while it still
 waits for a simulator, so :meth:`Px4.stop` ends with SIGKILL of its process group, and removes the
 lock and socket files PX4 leaves in the temporary directory.

@@ -43,7 +43,8 @@ class TspConfig(C.Structure):
         ("accel_sd", D), ("gyro_sd", D), ("mag_sd", D), ("baro_sd", D), ("dpres_sd", D),
         ("gps_sd_h", D), ("gps_sd_v", D), ("gps_vel_sd", D),
         ("gps_bias_sd_h", D), ("gps_bias_sd_v", D), ("gps_bias_tau", D), ("eph", D), ("epv", D),
-        ("seed", U64), ("sysid", C.c_int), ("compid", C.c_int), ("spin_us", C.c_int), ("null_model", C.c_int),
+        ("seed", U64), ("sysid", C.c_int), ("compid", C.c_int), ("spin_us", C.c_int), ("speed", D),
+        ("null_model", C.c_int),
     ]
 
 
@@ -105,7 +106,7 @@ class Px4Bridge:
     def __init__(self, fmu: Unpacked, loop_library: Path, mixer: Mixer, start: Mapping[str, float], wind: Wind,
                  mag_ned: tuple[float, float, float], port: int = 4560, address: str = "127.0.0.1",
                  home: Home = Home(), sensors: Sensors = Sensors(), record_every: int = 2, chunk_rows: int = 4096,
-                 sysid: int = 1, compid: int = 200, spin_us: int = 0, pace: float | None = None,
+                 sysid: int = 1, compid: int = 200, spin_us: int = 0, pace: float | None = None, speed: float = 0.0,
                  epoch: float | None = None, null_model: bool = False) -> None:
         self._lib = library(loop_library, "tsp_open", _setup)
         self.mixer = mixer
@@ -134,6 +135,7 @@ class Px4Bridge:
         cfg.eph, cfg.epv = s.eph, s.epv
         cfg.seed = int(s.seed) & (2 ** 64 - 1)
         cfg.sysid, cfg.compid, cfg.spin_us = int(sysid), int(compid), int(spin_us)
+        cfg.speed = float(speed)   # (simulated s per wall s once PX4 answers; 0: as fast as it answers)
         cfg.null_model = int(bool(null_model))   # (benchmarks: no FMU step, the vehicle standing still)
         self._cfg = cfg
         err = C.create_string_buffer(768)

@@ -16,7 +16,7 @@ from .geomagnetic import field
 from .instances import TCP, UDP, port_free
 from .mavlink import Dialect, Link, LinkError, mavlink
 from .mixer import Mixer, load_px4_mixer
-from .px4 import MAX_INSTANCE, ONBOARD_REMOTE, SIM_PORT, Build, Px4, bound_ports, find_build
+from .px4 import MAX_INSTANCE, ONBOARD_PORT, ONBOARD_REMOTE, SIM_PORT, Build, Px4, bound_ports, find_build
 from .px4_bridge import Px4Bridge
 from .session import Session
 
@@ -106,7 +106,7 @@ class Px4Autopilot:
         mag = field(home.lat, home.lon, home.alt, env.sensors.mag_year).ned
         return Px4Bridge(u, cfg.loop_library, mixer, start, wind_table(env), mag, port=SIM_PORT + cfg.instance,
                          home=home, sensors=env.sensors,
-                         record_every=record_every, spin_us=cfg.spin_us)
+                         record_every=record_every, spin_us=cfg.spin_us, speed=cfg.speedup)
 
     def idle_reason(self, bridge: object, timeout: float) -> str | None:
         return bridge.timeout_reason(timeout) if isinstance(bridge, Px4Bridge) else None
@@ -123,7 +123,7 @@ class Px4Autopilot:
 
     def connect(self, cfg: Config, session: Session) -> Link:
         return Link(ONBOARD_REMOTE + cfg.instance, lambda: session.t, self._alive(), guard=session.guard,
-                    dialect=dialect(cfg.instance), udp=True)
+                    dialect=dialect(cfg.instance), udp=True, peer=ONBOARD_PORT + cfg.instance)
 
     # --- the mission ------------------------------------------------------------------------------------
     def fly(self, link: Link, session: Session, items: list, cfg: Config) -> None:
@@ -166,7 +166,8 @@ class Px4Autopilot:
         else:
             cfg.say("serving: connect QGroundControl (it listens on udp 14550, where PX4 sends); Ctrl-C ends")
         try:
-            link = Link(port, lambda: session.t, self._alive(), dialect=dialect(cfg.instance), udp=True)
+            link = Link(port, lambda: session.t, self._alive(), dialect=dialect(cfg.instance), udp=True,
+                        peer=ONBOARD_PORT + cfg.instance)
         except LinkError:   # (the port is another program's: the phase stays "ground")
             return None, lambda: None
         session.set_state(link.state)

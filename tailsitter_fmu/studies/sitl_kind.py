@@ -449,7 +449,8 @@ class SitlKind(Kind):
         from ..fmu import loop_library
         from ..sitl import mission as missions
         from ..sitl.ardupilot import bound_ports
-        from ..sitl.flight import Config, Home, write_rows
+        from ..sitl.core import Home
+        from ..sitl.flight import Config, write_rows
         from ..sitl.instances import claim
 
         spec: SitlSpec = task.spec
