@@ -291,20 +291,26 @@ def test_command_exports_and_refuses_bad_values_naming_them(base, tmp_path: Path
         assert not (tmp_path / "Bad.fmu").exists() and not list(tmp_path.glob("*.tmp"))
 
 
-def test_a_reader_that_leaves_early_ends_the_command_quietly(base, tmp_path: Path) -> None:
-    """`tailsitter-fmu export ... | head -1`: the pipe closes before the command's report is written; the
-    export is complete, the exit status is SIGPIPE's 141, and no traceback. (``--fmi3`` and its token's
-    name: instantiationToken, not GUID.)"""
+@pytest.mark.parametrize("buffered", [True, False], ids=["buffered", "unbuffered"])
+def test_a_reader_that_leaves_early_ends_the_command_quietly(base, tmp_path: Path, buffered: bool) -> None:
+    """`tailsitter-fmu export ... | true` and `... | head -1`: the export is complete, and the command ends
+    without a word, with SIGPIPE's 141 when its report met the closed pipe (the reader gone before the
+    first line), or 0 when the report was in the pipe before the reader left; never Python's 120 with
+    "Exception ignored ... BrokenPipeError".  With standard output block-buffered (a user's shell) the
+    broken pipe surfaces in the last flush, after the command has returned; unbuffered
+    (PYTHONUNBUFFERED=1), in the command's first print: both, each reader twice (cli/ending.py; the race
+    over when the reader leaves is in tests/test_cli_ending.py).  (``--fmi3`` and its token's name:
+    instantiationToken, not GUID.)"""
+    from cli_support import leave_early
+
     p = tmp_path / "vehicle.toml"
     p.write_text("mass = 0.61\nCla = 5.4\n")
-    proc = subprocess.Popen([sys.executable, "-m", "tailsitter_fmu", "export", "--params", str(p), "--out", "My.fmu",
-                             "--base", str(base[1]), "--fmi3"], cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    assert proc.stdout is not None and proc.stderr is not None
-    proc.stdout.close()   # the reader is gone before the first line
-    err = proc.stderr.read()
-    assert proc.wait(timeout=300) == 141 and "Traceback" not in err and err == "", err
-    assert read_model_description(str(tmp_path / "My.fmu")).fmiVersion == "3.0"
+    for i, reader in enumerate(("before", "first-line") * 2):
+        out = tmp_path / f"My{i}.fmu"
+        code, err = leave_early(["export", "--params", str(p), "--out", out.name, "--base", str(base[1]), "--fmi3"],
+                                reader, buffered, cwd=tmp_path)
+        assert err == "" and code == (141 if reader == "before" else code) and code in (0, 141), (reader, code, err)
+        assert read_model_description(str(out)).fmiVersion == "3.0"
     r = _cli("--params", str(p), "--out", "Again.fmu", "--base", str(base[1]), "--fmi3", cwd=tmp_path)
     assert r.returncode == 0 and "FMI 3.0, instantiationToken {" in r.stdout, r.stdout
 

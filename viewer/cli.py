@@ -8,6 +8,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from tailsitter_fmu.cli.ending import SIGINT_STATUS, run_command
 from tailsitter_fmu.files import OutputPathError, check_writable
 from tailsitter_fmu.parameters import ParameterError, default_parameters, load_parameter_file, with_overrides
 
@@ -43,6 +44,12 @@ def load_geometry(params: str | None) -> VehicleGeometry:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The viewer's command line; its exit status (0, also when Ctrl-C stops it serving; 2 bad input;
+    130 Ctrl-C before it serves; 141 the reader of standard output left: tailsitter_fmu/cli/ending.py)."""
+    return run_command(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
@@ -83,19 +90,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as e:
         print(f"{ap.prog}: error: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
         return 2
-    app = ViewerApp(server, trajs, geom, env, source=Path(args.result[0]), params=params)
-    host = "localhost" if args.host in ("127.0.0.1", "0.0.0.0", "") else args.host
-    for t in trajs:
-        print(f"viewer: showing {t.name} ({t.n} samples, {t.duration:.2f} s)")
     from .live import port_note
 
-    print(f"viewer: open http://{host}:{server.get_port()}{port_note(args.port, server.get_port())}", flush=True)
+    host = "localhost" if args.host in ("127.0.0.1", "0.0.0.0", "") else args.host
+    app = None
+    serving = False
     try:
+        app = ViewerApp(server, trajs, geom, env, source=Path(args.result[0]), params=params)
+        for t in trajs:
+            print(f"viewer: showing {t.name} ({t.n} samples, {t.duration:.2f} s)")
+        serving = True   # from the line that says so, Ctrl-C is how it ends: status 0
+        print(f"viewer: open http://{host}:{server.get_port()}{port_note(args.port, server.get_port())}", flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
-        pass
+        if not serving:
+            print("interrupted", file=sys.stderr)
+            return SIGINT_STATUS
     finally:
-        app.close()
+        if app is not None:
+            app.close()
         server.stop()
     return 0

@@ -30,11 +30,11 @@ def cli_default_fmu() -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        return _main(argv)
-    except BrokenPipeError:   # `tailsitter-fmu ... | head`: the reader left; what it read is complete
-        _quiet_stdout()
-        return 141            # as a shell reports a command ended by SIGPIPE
+    """The command line; its exit status (0, 1 a flight or study that failed, 2 the user's error, 130
+    Ctrl-C, 141 the reader of standard output left: cli/ending.py)."""
+    from .ending import run_command
+
+    return run_command(lambda: _main(argv))
 
 
 def _main(argv: list[str] | None) -> int:
@@ -61,15 +61,3 @@ def _main(argv: list[str] | None) -> int:
     except (UserError, ParameterError, OutputPathError, EnvelopeFileError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-
-
-def _quiet_stdout() -> None:
-    """Point standard output at the null device, so that the interpreter's flush at exit does not fail
-    again on the closed pipe (the Python documentation's recipe for SIGPIPE)."""
-    import os
-
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass
