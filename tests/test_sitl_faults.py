@@ -106,6 +106,34 @@ def test_an_ardupilot_that_does_not_start_is_reported_with_what_it_printed(tmp_p
     assert not out.exists()
 
 
+def test_an_ardupilot_that_dies_is_reported_with_its_repeated_lines_once(tmp_path: Path, fmu_path: Path) -> None:
+    """ArduPilot prints "Loaded defaults from ..." once per parameter file every time it reads them: a run of
+    identical lines is shown once with its count, so that the lines before it (the reason) still show."""
+    b = fake(tmp_path, textwrap.dedent("""
+        print("Starting sketch 'ArduPlane'")
+        print("Config error: SERVO1_FUNCTION out of range")
+        for _ in range(8):
+            print("Loaded defaults from /somewhere/mavion.parm")
+        print("Loaded defaults from /somewhere/other.parm")
+        sys.exit(3)
+        """))
+    r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", tmp_path / "f.csv", "--fmu", fmu_path,
+                "-I", instance(9), "--startup-timeout", "20")
+    assert r.returncode == 1 and "exit status 3" in r.stderr, r.stderr
+    said = r.stderr[r.stderr.index("it printed:"):].splitlines()[1:]
+    assert said == ["Starting sketch 'ArduPlane'", "Config error: SERVO1_FUNCTION out of range",
+                    "Loaded defaults from /somewhere/mavion.parm (8 times)",
+                    "Loaded defaults from /somewhere/other.parm"], r.stderr
+
+
+def test_repeated_lines_collapse_in_order_with_their_count() -> None:
+    from tailsitter_fmu.sitl.ardupilot import collapse_repeats
+
+    assert collapse_repeats([]) == []
+    assert collapse_repeats(["a", "a", "b", "a", "c", "c", "c"]) == ["a (2 times)", "b", "a", "c (3 times)"]
+    assert collapse_repeats(["x"] * 8) == ["x (8 times)"]
+
+
 @pytest.mark.parametrize("ignore_term", [False, True])
 def test_an_ardupilot_that_sends_nothing_times_out_and_is_stopped(tmp_path: Path, fmu_path: Path,
                                                                  ignore_term: bool) -> None:
@@ -141,7 +169,7 @@ def test_an_ardupilot_that_sends_garbage_is_refused_naming_the_packet(tmp_path: 
             time.sleep(0.5)
         """)
     r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", tmp_path / "f.csv", "--fmu", fmu_path,
-                "-I", instance(5), "--startup-timeout", "20")
+                "-I", instance(9), "--startup-timeout", "20")
     assert r.returncode == 1
     assert "40 bytes with magic 4242" in r.stderr and "not an ArduPilot JSON servo packet" in r.stderr, r.stderr
     assert not alive(int((tmp_path / "pid.txt").read_text()))

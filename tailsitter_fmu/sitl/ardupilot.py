@@ -66,6 +66,18 @@ def find_binary(path: str | Path | None = None) -> Path:
                          f"build/sitl/bin/arduplane, or set ${ENV_BINARY}")
 
 
+def collapse_repeats(lines: list[str]) -> list[str]:
+    """``lines`` with each run of identical lines as one, followed by ``(N times)`` when N > 1."""
+    out: list[str] = []
+    run = 0
+    for i, line in enumerate(lines):
+        run += 1
+        if i + 1 == len(lines) or lines[i + 1] != line:
+            out.append(line if run == 1 else f"{line} ({run} times)")
+            run = 0
+    return out
+
+
 @dataclass(frozen=True)
 class Home:
     lat: float = 43.565   # deg (Toulouse, ISAE-SUPAERO: the MAVion's home)
@@ -140,12 +152,14 @@ class ArduPilot:
         return self.proc is not None and self.proc.poll() is None
 
     def tail(self, lines: int = 8) -> str:
-        """The last lines ArduPilot printed (for error messages)."""
+        """The last lines ArduPilot printed (for error messages), a line repeated in a row shown once with
+        its count (ArduPilot prints "Loaded defaults from ..." once per parameter file, every time it reads
+        them)."""
         try:
             text = self.console.read_text(errors="replace")
         except OSError:
             return ""
-        return "\n".join(text.strip().splitlines()[-lines:])
+        return "\n".join(collapse_repeats(text.strip().splitlines())[-lines:])
 
     def died(self) -> str:
         """Why the process is gone (its exit status and last output)."""
