@@ -183,6 +183,36 @@ SLOW_FIRST = ("test_long_run.py", "test_install.py", "test_wheel.py", "test_plat
               "test_viewer_browser.py", "test_sitl_faults.py")
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    from sitl_support import COMPONENTS
+
+    for c in COMPONENTS.values():
+        parser.addoption(f"--{c.key}", metavar="PATH", help=f"{c.what} for the tests that need it (sets ${c.env}; "
+                         f"default: {c.looked.replace('no ', '')})")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The markers requires_ardupilot, requires_px4 (a test that flies against that build: skipped with how
+    to provide it when it is not here, failed when $TAILSITTER_REQUIRE_SITL=1: tests/sitl_support.py), and
+    --ardupilot/--px4 given to pytest passed on to the tests and the commands they start."""
+    from sitl_support import COMPONENTS
+
+    for c in COMPONENTS.values():
+        config.addinivalue_line("markers", f"requires_{c.key}: needs {c.what} (--{c.key} or ${c.env}); skipped "
+                                "without it, failed without it when $TAILSITTER_REQUIRE_SITL=1")
+        given = config.getoption(c.key)
+        if given:
+            os.environ[c.env] = str(Path(given).expanduser().resolve())
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    from sitl_support import COMPONENTS, require
+
+    for key in COMPONENTS:
+        if item.get_closest_marker(f"requires_{key}") is not None:
+            require(key)
+
+
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
     rank = {name: i for i, name in enumerate(SLOW_FIRST)}
     items.sort(key=lambda it: rank.get(it.path.name, len(SLOW_FIRST)))   # stable: the rest keep their order
@@ -200,7 +230,11 @@ class ArduPilotFlight:
 
 
 def fly_ardupilot(out: Path, instance: int, *extra: str, fmu: Path | None = None) -> ArduPilotFlight:
-    """``tailsitter-fmu sitl ardupilot --mission circuit --out OUT -I INSTANCE EXTRA...`` in a subprocess."""
+    """``tailsitter-fmu sitl ardupilot --mission circuit --out OUT -I INSTANCE EXTRA...`` in a subprocess (the
+    test is skipped without the ArduPlane SITL binary, tests/sitl_support.py ``require``)."""
+    from sitl_support import require
+
+    require("ardupilot")
     cmd = [sys.executable, "-m", "tailsitter_fmu", "sitl", "ardupilot", "--mission", "circuit", "--out", str(out),
            "-I", str(instance), *(["--fmu", str(fmu)] if fmu else []), *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=900)
@@ -210,7 +244,10 @@ def fly_ardupilot(out: Path, instance: int, *extra: str, fmu: Path | None = None
 @pytest.fixture(scope="session")
 def ardupilot_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
     """The shipped circuit (VTOL take-off, transition, circuit, VTOL landing) flown once per session in still
-    air by the real ArduPlane SITL binary (../shared/ardupilot/, or $TAILSITTER_ARDUPLANE)."""
-    from sitl_support import instance
+    air by the real ArduPlane SITL binary (--ardupilot, $TAILSITTER_ARDUPLANE, or ../shared/ardupilot/): every
+    test that uses it needs that binary (tests/sitl_support.py ``require``)."""
+    from sitl_support import instance, require
+
+    require("ardupilot")
 
     return fly_ardupilot(tmp_path_factory.mktemp("ardupilot") / "circuit.csv", instance(10), fmu=fmu_path)

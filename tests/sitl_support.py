@@ -7,18 +7,128 @@ themselves are flown by the real ArduPlane binary (tests/test_sitl_flight.py).""
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import re
+import shutil
 import socket
 import struct
 import subprocess
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 MAGIC16, MAGIC32 = 18458, 29569
+
+
+# --- the SITL builds a test needs: skipped with how to provide them, or required (CI) ------------------
+REQUIRE_ENV = "TAILSITTER_REQUIRE_SITL"   # 1 (set by .ci/run): a missing build fails the test that needs it
+
+
+@dataclass(frozen=True)
+class Component:
+    """An autopilot build some tests fly against, which a user's clone may not have."""
+
+    key: str                              # the marker requires_<key>, pytest's --<key> option
+    what: str                             # its name in the reason
+    env: str                              # the variable that points at it (--<key> sets it for the session)
+    looked: str                           # where it is looked for
+    how: str                              # how a user gets one
+    configured: Callable[[], bool]        # has the user pointed at one (then a bad one is a failure, not a skip)
+    find: Callable[[], Path]              # the binary (an exception naming what is wrong when it is not there)
+
+
+def _ardupilot_configured() -> bool:
+    from tailsitter_fmu.sitl.ardupilot import ENV_BINARY, SHARED_BINARY
+
+    return bool(os.environ.get(ENV_BINARY)) or shutil.which("arduplane") is not None or SHARED_BINARY.is_file()
+
+
+def _ardupilot() -> Path:
+    from tailsitter_fmu.sitl.ardupilot import find_binary
+
+    return find_binary()
+
+
+PX4_ENV = "TAILSITTER_PX4"
+PX4_SHARED = ROOT.parent / "shared" / "px4" / "bin" / "px4"   # this project's machines (shared/px4/README.md)
+
+
+def _px4_candidate() -> Path | None:
+    given = os.environ.get(PX4_ENV)
+    if given:
+        p = Path(given).expanduser()
+        for sub in ("bin/px4", "build/px4_sitl_default/bin/px4"):
+            if p.is_dir() and (p / sub).is_file():
+                return p / sub
+        return p
+    return PX4_SHARED if PX4_SHARED.is_file() else None
+
+
+def _px4() -> Path:
+    try:   # the library's own search, once it has one
+        from tailsitter_fmu.sitl.px4 import find_binary   # type: ignore[import-not-found]
+    except ImportError:
+        p = _px4_candidate()
+        if p is None or not (p.is_file() and os.access(p, os.X_OK)):
+            raise FileNotFoundError(f"${PX4_ENV} = {os.environ.get(PX4_ENV)!r}: not an executable PX4 SITL binary "
+                                    "(bin/px4 of a px4_sitl_default build)") from None
+        return p.resolve()
+    return Path(find_binary())
+
+
+COMPONENTS = {
+    "ardupilot": Component(
+        "ardupilot", "the ArduPlane SITL binary", "TAILSITTER_ARDUPLANE",
+        "no --ardupilot, no $TAILSITTER_ARDUPLANE, no arduplane on PATH, no ../shared/ardupilot/ beside the checkout",
+        "build ArduPlane 4.5.7 for SITL (git clone --recurse-submodules -b ArduPlane-4.5.7 "
+        "https://github.com/ArduPilot/ardupilot; cd ardupilot; ./waf configure --board sitl; ./waf plane) and "
+        "run the tests with --ardupilot PATH or $TAILSITTER_ARDUPLANE=PATH (the checkout or its "
+        "build/sitl/bin/arduplane), or put arduplane on PATH",
+        _ardupilot_configured, _ardupilot),
+    "px4": Component(
+        "px4", "the PX4 SITL binary", PX4_ENV,
+        "no --px4, no $TAILSITTER_PX4, no ../shared/px4/ beside the checkout",
+        "build PX4 v1.16.0 for SITL (git clone --recurse-submodules -b v1.16.0 "
+        "https://github.com/PX4/PX4-Autopilot; cd PX4-Autopilot; make px4_sitl_default) and run the tests with "
+        "--px4 PATH or $TAILSITTER_PX4=PATH (the checkout or its build/px4_sitl_default/bin/px4)",
+        lambda: bool(os.environ.get(PX4_ENV)) or PX4_SHARED.is_file(), _px4),
+}
+
+
+def required() -> bool:
+    return os.environ.get(REQUIRE_ENV, "") not in ("", "0")
+
+
+@functools.cache
+def _look(key: str) -> tuple[Path | None, str]:
+    """(the binary, "") or (None, why not: the reason a test that needs it gives)."""
+    c = COMPONENTS[key]
+    if not c.configured():
+        return None, (f"needs {c.what}, which is not here ({c.looked}): {c.how} (docs/testing.md; "
+                      f"{REQUIRE_ENV}=1 makes this a failure)")
+    try:
+        return c.find(), ""
+    except Exception as e:   # noqa: BLE001 -- whatever the search says is the reason
+        return None, f"{c.what} given is not usable: {e}"
+
+
+def require(key: str) -> Path:
+    """The build ``key`` ("ardupilot", "px4") a test needs: its binary; else the test is skipped with how
+    to provide it, or fails when CI requires the builds ($TAILSITTER_REQUIRE_SITL=1) or when the one the
+    user pointed at is not usable."""
+    path, why = _look(key)
+    if path is not None:
+        return path
+    if required() or not why.startswith("needs "):
+        pytest.fail(why + (f" ({REQUIRE_ENV}=1: required here)" if required() else ""), pytrace=False)
+    pytest.skip(why)
 
 
 _CLAIMS: dict[int, object] = {}
@@ -122,3 +232,17 @@ def ap_to_euler(m: np.ndarray) -> tuple[float, float, float]:
     roll = math.atan2(m[2, 1], m[2, 2])
     yaw = math.atan2(m[1, 0], m[0, 0])
     return roll, pitch, yaw
+
+
+def child_named(pid: int, name: str) -> int:
+    """The process ``name`` that process ``pid`` started (Linux /proc), e.g. the arduplane of a
+    ``tailsitter-fmu sitl ardupilot``."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        comm, rest = text.split("(", 1)[1].rsplit(")", 1)
+        if comm == name and int(rest.split()[1]) == pid:
+            return int(stat.parent.name)
+    raise AssertionError(f"process {pid} has no child {name!r}")

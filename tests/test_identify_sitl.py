@@ -80,6 +80,7 @@ def test_the_bounds_would_fail_the_mavion_s_values() -> None:
     assert set(CSV_TOL) == set(PERTURBED) and set(BIN_TOL) | set(BIN_GUARD) == set(PERTURBED) - {"phi_mw_q"}
 
 
+@pytest.mark.requires_ardupilot
 def test_the_bridge_s_csv_is_identified_back(perturbed_flight: ArduPilotFlight, tmp_path: Path) -> None:
     got = _identify(perturbed_flight.csv, tmp_path / "csv.toml")
     rel = _rel(got, CSV_TOL)
@@ -89,6 +90,7 @@ def test_the_bridge_s_csv_is_identified_back(perturbed_flight: ArduPilotFlight, 
     assert re.search(r"\d+ samples on or near the ground left out", report)
 
 
+@pytest.mark.requires_ardupilot
 def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, tmp_path: Path) -> None:
     said: list[str] = []
     got = _identify(perturbed_flight.bin, tmp_path / "bin.toml", "--set", "actuator_dynamics=1", "--rate", "100",
