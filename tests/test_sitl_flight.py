@@ -1,8 +1,8 @@
-"""The real ArduPlane SITL binary (ArduPlane V4.5.7 in ../shared/ardupilot/) flying the shipped mission
-against the FMU through `tailsitter-fmu sitl ardupilot`: in still air and in a 3 m/s steady wind it takes
-off from the ground, transitions, flies the circuit above 10 m/s and lands upright on its tail within a
-few metres of home; ArduPilot's own log agrees with the physics (its AHRS reads pitch 90 deg standing
-on the tail); a vehicle whose elevons are wired backwards crashes, and the command says so."""
+"""The real ArduPlane SITL binary (ArduPlane V4.5.7: --ardupilot, $TAILSITTER_ARDUPLANE or ../shared/ardupilot/)
+flying the shipped mission against the FMU through `tailsitter-fmu sitl ardupilot`: in still air and in a 3
+m/s steady wind it takes off from the ground, transitions, flies the circuit above 10 m/s and lands upright on
+its tail within a few metres of home; ArduPilot's own log agrees with the physics (its AHRS reads pitch 90 deg
+standing on the tail); a vehicle whose elevons are wired backwards crashes, and the command says so."""
 
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ from tailsitter_fmu.flight.phases import CODES
 from tailsitter_fmu.simulation import read_result
 from tailsitter_fmu.sitl.mixer import default_mixer_text
 from tailsitter_fmu.sitl.session import tilt_deg
+
+pytestmark = pytest.mark.requires_ardupilot   # every test here flies the real ArduPlane SITL binary
 
 HOME_RADIUS = 3.0     # m: "within a few metres of home"
 MIN_CRUISE = 10.0     # m/s: the circuit is flown above this
@@ -157,3 +159,34 @@ def test_attach_serves_an_ardupilot_the_user_started(fmu_path: Path, tmp_path: P
     assert np.all(r["phase"] == CODES["ground"])
     assert (r["ap_mode"][-100:] == 19).all()      # QLOITER (mavion.parm's FLTMODEs), read on SERIAL1
     np.testing.assert_allclose(r["accel_x"][-1], 9.81, atol=0.01)
+
+
+def test_ctrl_c_ends_the_flight_with_130_keeping_what_was_flown(fmu_path: Path, tmp_path: Path) -> None:
+    """SIGINT once the command says the vehicle is taking off (its progress line, at once into a buffered
+    pipe): status 130, ``interrupted`` and no traceback, ArduPlane gone, the flight so far written (a
+    complete CSV ending in the air)."""
+    import os
+    import subprocess
+
+    from cli_support import command, env_for, interrupt_when
+    from sitl_support import ROOT, child_named
+
+    out = tmp_path / "cut.csv"
+    proc = subprocess.Popen(command(["sitl", "ardupilot", "--mission", "circuit", "--out", str(out), "--fmu",
+                                     str(fmu_path), "--speedup", "10", "-I", str(instance(18))]),
+                            cwd=ROOT, env=env_for(buffered=True), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    arduplane: list[int] = []
+
+    def taking_off(text: str) -> bool:
+        if "s: takeoff" in text and not arduplane:
+            arduplane.append(child_named(proc.pid, "arduplane"))
+        return bool(arduplane)
+
+    text = interrupt_when(proc, taking_off, timeout=600.0)
+    assert proc.returncode == 130, text
+    assert text.rstrip().endswith("interrupted") and "Traceback" not in text, text
+    with pytest.raises(ProcessLookupError):
+        os.kill(arduplane[0], 0)
+    r = read_result(out)
+    assert r["time"][-1] > 0 and r["phase"][-1] != CODES["ground"] and f"wrote {out}" in text

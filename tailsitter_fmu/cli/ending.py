@@ -45,7 +45,10 @@ def run_command(body: Callable[[], int]) -> int:
 
 
 def _tell(text: str) -> None:
+    """``text`` on standard error, after what the command wrote on standard output (in one pipe too)."""
     try:
+        if sys.stdout is not None:
+            sys.stdout.flush()
         print(text, file=sys.stderr, flush=True)
     except (OSError, ValueError, AttributeError):
         pass

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from . import UserError, cli_default_fmu
+from .ending import SIGINT_STATUS
 from ..parameters import ParameterError, load_parameter_file, parse_assignments
 
 SHIPPED_FILES = ("mavion.parm", "mavion-mixer.toml", "circuit.waypoints")
@@ -196,13 +197,19 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out}" + (f" and ArduPilot's log {result.log}" if result.log else
                                 (" (ArduPilot's log is in the logs/ folder of the ArduPlane you started)"
                                  if args.attach else "")))
+    if result.interrupted:   # Ctrl-C: what was flown is kept (above); no serving on (cli/ending.py)
+        if live is not None:
+            live.close()
+        sys.stdout.flush()   # what it wrote, then that it was interrupted, in that order in one pipe too
+        print("interrupted", file=sys.stderr)
+        return SIGINT_STATUS
     if result.error:
         print(f"error: {result.error}", file=sys.stderr)
     if live is not None:
-        print(f"live view: still serving the flight at {live.url} (Ctrl-C stops)", flush=True)
-        try:
-            import time
+        import time
 
+        try:   # the flight is written: from here Ctrl-C is how it ends, with the flight's own status
+            print(f"live view: still serving the flight at {live.url} (Ctrl-C stops)", flush=True)
             while True:
                 time.sleep(3600)
         except KeyboardInterrupt:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import atomic_write, check_writable
+from ..flight.phases import CODES, PHASES
 from ..parameters import check as check_parameters
 from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
@@ -32,7 +33,7 @@ from .environment import Environment, wind_table
 from .instances import TCP, UDP, port_free
 from .mavlink import Link, LinkError, VehicleState, mavlink
 from .mixer import Mixer, load_mixer
-from .session import RECORD_COLUMNS, Session, SessionError
+from .session import RECORD_COLUMNS, Session, SessionError, phase_of
 from .summary import Summary, summarise
 
 DEFAULT_PARM = "mavion.parm"
@@ -41,6 +42,12 @@ FORCED = {"actuator_dynamics": 1.0, "ground_contact": 1.0}   # the bridge's vehi
 
 class SitlError(RuntimeError):
     """A SITL run that cannot start or did not finish; the message says why."""
+
+
+def say_now(text: str) -> None:
+    """A line of the run's progress, on standard output at once (also into a pipe: ``| tee flight.txt``, a
+    test waiting for it), not when the buffer fills or the run ends."""
+    print(text, flush=True)
 
 
 def data_file(name: str) -> Path:
@@ -68,7 +75,7 @@ class Config:
     packet_timeout: float = 10.0             # s (wall) without a packet: ArduPilot stopped
     ready_timeout: float = 180.0             # s (simulated) for the pre-arm checks
     on_rows: Callable[[np.ndarray], None] | None = None
-    say: Callable[[str], None] = print
+    say: Callable[[str], None] = say_now
 
 
 @dataclass
@@ -80,6 +87,7 @@ class Result:
     wall: float
     error: str | None = None
     bridge: Status | None = None              # the bridge's counters at the end (packets, time per part)
+    interrupted: bool = False                 # Ctrl-C ended it (error is "interrupted")
 
 
 def standing_heading(env: Environment) -> float:
@@ -171,7 +179,12 @@ def _arm_and_fly(link: Link, session: Session, items: list, cfg: Config) -> None
     link.set_mode("AUTO")
     link.arm()
     t_end = session.t + cfg.time_limit
+    phase = CODES["ground"]   # armed, standing on its tail
     while not link.wait(lambda s: not s.armed, "the vehicle to disarm", 1.0, wall_timeout=1.0, quiet=True):
+        now = phase_of(link.state, session.commands)
+        if now != phase:   # the flight as it goes (a second late at most): what the live view and its tests wait for
+            say(f"t = {session.t:6.1f} s: {PHASES[now]}")
+            phase = now
         session.check()
         if session.t > t_end:
             raise SitlError(f"the mission did not end within {cfg.time_limit:g} s (simulated): still armed in "
@@ -235,6 +248,7 @@ def run(cfg: Config) -> Result:
     error: str | None = None
     log: Path | None = None
     flight_wall = math.nan
+    interrupted = False
     monitor: _Monitor | None = None
     bridge_status: Status | None = None
     try:
@@ -278,7 +292,7 @@ def run(cfg: Config) -> Result:
             if session.error:
                 error = f"the bridge stopped: {session.error}"
     except KeyboardInterrupt:
-        error = "interrupted"
+        error, interrupted = "interrupted", True
     finally:
         if monitor is not None:
             monitor.stop()
@@ -306,7 +320,7 @@ def run(cfg: Config) -> Result:
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
-    return Result(rows, summary, log, texts, wall, error, bridge_status)
+    return Result(rows, summary, log, texts, wall, error, bridge_status, interrupted)
 
 
 def _why(e: Exception, ap: ArduPilot | None, session: Session | None) -> str:
