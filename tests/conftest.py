@@ -188,7 +188,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
     for c in COMPONENTS.values():
         parser.addoption(f"--{c.key}", metavar="PATH", help=f"{c.what} for the tests that need it (sets ${c.env}; "
-                         f"default: {c.looked.replace('no ', '')})")
+                         "otherwise: " + ", ".join(w.removeprefix("no ") for w in c.looked.split(", ")[1:]) + ")")
 
 
 def pytest_configure(config: pytest.Config) -> None:
