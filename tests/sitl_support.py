@@ -87,8 +87,8 @@ COMPONENTS = {
     "ardupilot": Component(
         "ardupilot", "the ArduPlane SITL binary", "TAILSITTER_ARDUPLANE",
         "no --ardupilot, no $TAILSITTER_ARDUPLANE, no arduplane on PATH, no ../shared/ardupilot/ beside the checkout",
-        "build ArduPlane 4.5.7 for SITL (git clone --recurse-submodules -b ArduPlane-4.5.7 "
-        "https://github.com/ArduPilot/ardupilot; cd ardupilot; ./waf configure --board sitl; ./waf plane) and "
+        "build ArduPlane 4.5.7 for SITL (git clone --recurse-submodules -b Plane-4.5.7 "
+        "https://github.com/ArduPilot/ardupilot.git; cd ardupilot; ./waf configure --board sitl; ./waf plane) and "
         "run the tests with --ardupilot PATH or $TAILSITTER_ARDUPLANE=PATH (the checkout or its "
         "build/sitl/bin/arduplane), or put arduplane on PATH",
         _ardupilot_configured, _ardupilot),
@@ -96,7 +96,7 @@ COMPONENTS = {
         "px4", "the PX4 SITL binary", PX4_ENV,
         "no --px4, no $TAILSITTER_PX4, no ../shared/px4/ beside the checkout",
         "build PX4 v1.16.0 for SITL (git clone --recurse-submodules -b v1.16.0 "
-        "https://github.com/PX4/PX4-Autopilot; cd PX4-Autopilot; make px4_sitl_default) and run the tests with "
+        "https://github.com/PX4/PX4-Autopilot.git; cd PX4-Autopilot; make px4_sitl_default) and run the tests with "
         "--px4 PATH or $TAILSITTER_PX4=PATH (the checkout or its build/px4_sitl_default/bin/px4)",
         lambda: bool(os.environ.get(PX4_ENV)) or PX4_SHARED.is_file(), _px4),
 }

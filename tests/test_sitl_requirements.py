@@ -40,7 +40,7 @@ def test_a_missing_build_skips_saying_how_to_provide_it(component) -> None:  # t
         require("ardupilot")
     why = str(e.value)
     for words in ("needs the ArduPlane SITL binary, which is not here", "--ardupilot PATH", "$TAILSITTER_ARDUPLANE",
-                  "git clone --recurse-submodules -b ArduPlane-4.5.7 https://github.com/ArduPilot/ardupilot",
+                  "git clone --recurse-submodules -b Plane-4.5.7 https://github.com/ArduPilot/ardupilot.git",
                   "./waf configure --board sitl", "./waf plane", REQUIRE_ENV):
         assert words in why, why
     assert "\n" not in why
