@@ -242,12 +242,18 @@ def fly_ardupilot(out: Path, instance: int, *extra: str, fmu: Path | None = None
 
 
 @pytest.fixture(scope="session")
-def ardupilot_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
+def ardupilot_binary() -> Path:
+    """The ArduPlane SITL binary (tests/sitl_support.py ``require``: skipped, or failed under CI, without it)."""
+    from sitl_support import require
+
+    return require("ardupilot")
+
+
+@pytest.fixture(scope="session")
+def ardupilot_flight(ardupilot_binary: Path, fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
     """The shipped circuit (VTOL take-off, transition, circuit, VTOL landing) flown once per session in still
     air by the real ArduPlane SITL binary (--ardupilot, $TAILSITTER_ARDUPLANE, or ../shared/ardupilot/): every
-    test that uses it needs that binary (tests/sitl_support.py ``require``)."""
-    from sitl_support import instance, require
-
-    require("ardupilot")
+    test that uses it needs that binary (``ardupilot_binary``, asked for before the FMU is built)."""
+    from sitl_support import instance
 
     return fly_ardupilot(tmp_path_factory.mktemp("ardupilot") / "circuit.csv", instance(10), fmu=fmu_path)

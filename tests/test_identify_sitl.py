@@ -51,7 +51,7 @@ PHYSICS_PER_LOG_SECOND = (1e6 / 1200.0) / 833.0    # ArduPilot SITL's clock: 833
 
 
 @pytest.fixture(scope="module")
-def perturbed_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
+def perturbed_flight(ardupilot_binary: Path, fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
     sets = [a for k, v in PERTURBED.items() for a in ("--set", f"{k}={v!r}")]
     f = fly_ardupilot(tmp_path_factory.mktemp("perturbed") / "perturbed.csv", instance(16), *sets, fmu=fmu_path)
     assert f.returncode == 0 and "landed upright" in f.stdout, f.stdout + f.stderr
