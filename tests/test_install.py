@@ -58,12 +58,21 @@ def test_setup_on_the_system_python(tmp_path: Path) -> None:
     assert first.returncode == 0, first.stderr[-3000:]
     assert "creating .venv with /usr/bin/python3" in first.stderr
     venv_py = repo / ".venv" / "bin" / "python"
-    probe = ("import json, sys, tailsitter_fmu, viewer, fmpy; "
-             "print(json.dumps({'pkg': tailsitter_fmu.__file__, 'prefix': sys.prefix, 'base': sys.base_prefix}))")
+    probe = ("import json, sys, tailsitter_fmu, tailsitter_fmu.viewer, fmpy; from tailsitter_fmu.cli.viewer_package import "
+             "viewer_package; print(json.dumps({'pkg': tailsitter_fmu.__file__, 'prefix': sys.prefix, 'base': sys.base_prefix,"
+             " 'viewer': tailsitter_fmu.viewer.__file__, 'as': viewer_package()}))")
     got = _run([str(venv_py), "-c", probe], tmp_path, _stock_env())
     assert got.returncode == 0, got.stderr
     info = json.loads(got.stdout)
     assert Path(info["pkg"]).resolve() == (repo / "tailsitter_fmu" / "__init__.py").resolve()  # editable
+    # the viewer's folder under the installed name, from anywhere (the checkout itself imports it as viewer)
+    assert Path(info["viewer"]).resolve() == (repo / "viewer" / "__init__.py").resolve()
+    assert info["as"] == "tailsitter_fmu.viewer"
+    inside = _run([str(venv_py), "-c", "from tailsitter_fmu.cli.viewer_package import viewer_package; "
+                   "print(viewer_package())"], repo, _stock_env())
+    assert inside.stdout.strip() == "viewer", inside.stdout + inside.stderr
+    viewer_help = _run([str(repo / ".venv" / "bin" / "tailsitter-viewer"), "--help"], tmp_path, _stock_env())
+    assert viewer_help.returncode == 0 and "usage: tailsitter-viewer" in viewer_help.stdout, viewer_help.stderr
     assert Path(info["prefix"]).resolve() == (repo / ".venv").resolve() != Path(info["base"]).resolve()
     # the console scripts run, and the system's Python has nothing new
     cli = _run([str(repo / ".venv" / "bin" / "tailsitter-fmu"), "--help"], tmp_path, _stock_env())

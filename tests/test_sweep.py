@@ -203,7 +203,7 @@ def test_cli_local_cluster_keeps_trajectories(study, reference, fmu_path, tmp_pa
         r.id: (r.status, tuple(r.figures[f] for f in study.figures), r.error) for r in reference}
     ok = [r.id for r in reference if r.status == "ok"]
     assert sorted(p.stem for p in (out / "runs").glob("*.csv")) == sorted(ok)
-    m = re.search(r"python -m viewer (\S+\.csv)", printed)
+    m = re.search(r"open one with: tailsitter-viewer (\S+\.csv)", printed)
     assert m and Path(m.group(1)).exists()
     from tailsitter_fmu.simulation import read_result
     from viewer.loading import load_trajectory

@@ -40,7 +40,12 @@ def test_wheel_installs_and_flies_outside_the_checkout(tmp_path: Path) -> None:
         assert not any(n.startswith(("tests/", "bench/", "fmu_src/", "fmubuild/")) or n == "build.py" for n in names)
         entry = z.read(next(n for n in names if n.endswith("entry_points.txt"))).decode()
         fmu_bytes = z.read("tailsitter_fmu/data/TailSitter.fmu")
-    assert "tailsitter-fmu = tailsitter_fmu.cli:main" in entry and "tailsitter-viewer = viewer.cli:main" in entry
+        top_level = {n.split("/")[0] for n in names}
+    # the only name it puts into site-packages is the project's own: the viewer is tailsitter_fmu.viewer
+    assert top_level == {"tailsitter_fmu", f"{whl.name.split('-')[0]}-{whl.name.split('-')[1]}.dist-info"}, top_level
+    assert {"tailsitter_fmu/viewer/__init__.py", "tailsitter_fmu/viewer/cli.py",
+            "tailsitter_fmu/viewer/web/overlay.css"} <= set(names)
+    assert "tailsitter-fmu = tailsitter_fmu.cli:main" in entry and "tailsitter-viewer = tailsitter_fmu.viewer.cli:main" in entry
     (tmp_path / "packaged.fmu").write_bytes(fmu_bytes)
     from fmpy import read_model_description
 
@@ -88,6 +93,13 @@ def test_wheel_installs_and_flies_outside_the_checkout(tmp_path: Path) -> None:
     for name in ("env.csv", "env.png", "hover.csv", "hover.html"):
         assert stat.S_IMODE((work / name).stat().st_mode) == 0o640, name
     assert _tree(site) == before, "the installed package wrote into site-packages"
+    # installed, the viewer is the project's (python -m tailsitter_fmu.viewer); no top-level viewer to collide
+    names = _run([str(venv / "bin" / "python"), "-c", "import importlib.util as u; "
+                  "print(u.find_spec('viewer') is None, u.find_spec('tailsitter_fmu.viewer').origin)"], work, env)
+    assert names.returncode == 0 and names.stdout.split()[0] == "True", names.stdout + names.stderr
+    assert Path(names.stdout.split()[1]).is_relative_to(site), names.stdout
+    helped = _run([str(venv / "bin" / "python"), "-m", "tailsitter_fmu.viewer", "--help"], work, env)
+    assert helped.returncode == 0 and "usage: python -m tailsitter_fmu.viewer" in helped.stdout, helped.stderr
     assert not (work / "dist").exists()
 
 

@@ -18,7 +18,7 @@ from .vehicle import GeometryError, VehicleGeometry
 
 
 def build_parser() -> argparse.ArgumentParser:
-    prog = "tailsitter-viewer" if Path(sys.argv[0]).stem == "tailsitter-viewer" else "python -m viewer"
+    prog = "tailsitter-viewer" if Path(sys.argv[0]).stem == "tailsitter-viewer" else f"python -m {__package__ or 'viewer'}"
     ap = argparse.ArgumentParser(prog=prog, description=(
         "3D web viewer of tail-sitter flights (FMPy CSV, structured .npy, ArduPilot .bin or PX4 .ulg logs): playback, HUD, plots of any "
         "signal against its setpoint, several runs compared on one timeline, the trim envelope linked to "

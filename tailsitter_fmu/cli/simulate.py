@@ -46,10 +46,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def _start_live(args: argparse.Namespace, params: dict[str, float], out: Path):  # type: ignore[no-untyped-def]
     """The live viewer (imported only here: the library does not depend on the viewer)."""
+    from .viewer_package import viewer_module
+
     try:
-        from viewer.live import LiveViewer
-        from viewer.loading import LoadError, load_envelope
-        from viewer.vehicle import GeometryError, VehicleGeometry
+        LiveViewer = viewer_module("live").LiveViewer
+        loading, vehicle = viewer_module("loading"), viewer_module("vehicle")
+        LoadError, load_envelope = loading.LoadError, loading.load_envelope
+        GeometryError, VehicleGeometry = vehicle.GeometryError, vehicle.VehicleGeometry
     except ImportError as e:
         raise UserError(f"--live needs the web viewer, which cannot be imported here ({e}); install the project "
                         "with its dependencies (scripts/setup.sh, or pip install viser)") from None

@@ -6,7 +6,7 @@ the mission, arms, flies it in AUTO and prints a summary; the exit status is 1 w
 not land upright on its tail.  Without it, it starts ArduPlane and serves it until it stops (connect
 a ground station to tcp:127.0.0.1:5760); with ``--attach`` it serves an ArduPlane started elsewhere
 (``sim_vehicle.py -v ArduPlane -f JSON:127.0.0.1 --add-param-file=mavion.parm``).  The flight is
-written as a result CSV (``python -m viewer FILE``) and ArduPilot's log beside it (.bin).
+written as a result CSV (``tailsitter-viewer FILE``) and ArduPilot's log beside it (.bin).
 """
 
 from __future__ import annotations

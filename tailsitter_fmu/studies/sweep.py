@@ -15,7 +15,7 @@ Results directory::
     summary.png    the success rate with its interval; Monte Carlo: rate and figures against each
                    varied quantity; heat maps (2-D grids), lines (1-D grids)
     runs/<id>.csv  with keep_trajectories (fmu and scenario kinds): each run's trajectory in FMPy's
-                   CSV layout, for ``python -m viewer``
+                   CSV layout, for ``tailsitter-viewer``
 """
 
 from __future__ import annotations
@@ -690,7 +690,7 @@ def summary_text(res: SweepResult, max_failures: int = 5) -> str:
     lines.append("wrote " + ", ".join(str(p) for k, p in res.files.items() if k != "runs"))
     if "runs" in res.files:
         some = next((r.id for r in res.records if (res.files["runs"] / f"{r.id}.csv").exists()), "<id>")
-        lines.append(f"trajectories in {res.files['runs']}/; open one with: python -m viewer "
+        lines.append(f"trajectories in {res.files['runs']}/; open one with: tailsitter-viewer "
                      f"{res.files['runs'] / (some + '.csv')}")
     if res.n_pending:
         lines.append("run the same command again to do the pending runs (finished runs are not redone)")
