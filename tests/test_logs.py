@@ -475,18 +475,24 @@ def test_viewer_in_a_browser_shows_the_log_flying(ardupilot_flight, artifacts_di
             at(70.0)   # cruise on the circuit
             page.screenshot(path=str(artifacts_dir / "viewer_ardupilot_log.png"))
             cruise_pos = from_scene(s.views[0].vehicle.frame.position).copy()
-            cruise_img = png_array(page.locator(CANVAS).screenshot())
             i = int(np.argmin(np.abs(log.time - 70.0)))
             np.testing.assert_allclose(cruise_pos, s.app.runs.primary.sampler.pos_view[i], atol=0.05)
             assert np.linalg.norm(cruise_pos - hover_pos) > 30.0, (hover_pos, cruise_pos)
-            changed = np.count_nonzero(np.abs(cruise_img.astype(int) - hover_img.astype(int)).max(axis=2) > 40)
-            assert changed > 2000, changed
+
+            def changed() -> int:   # (the page draws what it was sent in its own time: wait for it, not a time)
+                cruise_img = png_array(page.locator(CANVAS).screenshot())
+                return int(np.count_nonzero(np.abs(cruise_img.astype(int) - hover_img.astype(int)).max(axis=2) > 40))
+
+            wait(lambda: changed() > 2000, "the cruise drawn unlike the hover (2000 pixels changed)", timeout=60.0)
             cols = page.evaluate("() => window.__tsv.dock.cards.map(c => c.signals.filter(n => n !== 'alpha')"
                                  ".map(n => window.__tsv.dock.colorOf(c, n)))")   # (a log has no alpha)
             assert len(cols) >= 4
             for k, colours in enumerate(cols):   # (a curve may run under another: delta1 under delta2)
-                counts = [colour_pixels(chart(k), c, 45) for c in dict.fromkeys(colours)]
-                assert sum(counts) > 80 and min(counts) > 5, f"chart {k}: curve pixels {counts} in {colours}"
+                def drawn(k: int = k, colours: list = colours) -> bool:
+                    counts = [colour_pixels(chart(k), c, 45) for c in dict.fromkeys(colours)]
+                    return sum(counts) > 80 and min(counts) > 5
+
+                wait(drawn, f"chart {k}: curve pixels in each of {colours} (more than 80 in all)", timeout=60.0)
             # the SITL bridge's truth, added to compare: one timeline, its curves in the lighter shade
             page.locator(f'[id="file_upload_{s.panels.add_upload._impl.uuid}"]').set_input_files(
                 str(ardupilot_flight.csv))
@@ -498,7 +504,7 @@ def test_viewer_in_a_browser_shows_the_log_flying(ardupilot_flight, artifacts_di
             k = page.evaluate("() => window.__tsv.dock.cards.findIndex(c => c.signals.includes('airspeed'))")
             light = page.evaluate(f"() => window.__tsv.lighten(window.__tsv.dock.colorOf("
                                   f"window.__tsv.dock.cards[{k}], 'airspeed'), 0.45)")
-            assert colour_pixels(chart(k), light, 25) > 40, "the truth is not overlaid"
+            wait(lambda: colour_pixels(chart(k), light, 25) > 40, "the truth overlaid in the lighter shade", timeout=60.0)
     finally:
         app.close()
         server.stop()

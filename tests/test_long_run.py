@@ -12,7 +12,8 @@ communication step 0.1 s: 36 000 steps, 1.8 million RK4 substeps per run):
 
 * one hour of closed-loop hover under the LQR (scenario `hover`, adaptive solver, 20 ms steps).
 
-The figures are printed and written to test-artifacts/long_run.json (quoted in docs/hardening.md)."""
+The figures are printed and written to test-artifacts/long_run.json (quoted in docs/hardening.md), the wall
+time among them: a figure of this machine's speed, not a pass mark (bench/ measures speed)."""
 
 from __future__ import annotations
 
@@ -85,7 +86,6 @@ def test_one_hour_at_exact_hover_equilibrium(unpacked, artifacts_dir) -> None:
     assert max(drift.values()) < 1e-6      # measured ~1.4e-8 m (pos_d) after one hour
     assert pitch_err < 1e-9
     assert ke.max() < 1e-12
-    assert wall < 30.0
 
 
 def test_one_hour_after_a_small_symmetric_perturbation_stays_finite_and_bounded(unpacked, artifacts_dir) -> None:
@@ -103,7 +103,6 @@ def test_one_hour_after_a_small_symmetric_perturbation_stays_finite_and_bounded(
     assert speed.max() < 100.0          # bounded by drag: terminal velocity ~40 m/s
     assert rates.max() < 50.0
     assert lateral == 0.0               # a symmetric perturbation stays exactly in the symmetry plane
-    assert wall < 30.0
 
 
 def test_one_hour_without_gravity_or_thrust_only_dissipates_kinetic_energy(unpacked, artifacts_dir) -> None:
@@ -120,7 +119,6 @@ def test_one_hour_without_gravity_or_thrust_only_dissipates_kinetic_energy(unpac
     assert np.all(d <= 0.0), f"energy increases at {np.flatnonzero(d > 0)[:5]} by up to {d.max()}"
     assert ke[-1] < 1e-3 * ke[0]
     assert qerr < 1e-12
-    assert wall < 30.0
 
 
 def test_one_hour_of_closed_loop_hover_under_the_controller(unpacked, artifacts_dir) -> None:

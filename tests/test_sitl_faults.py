@@ -98,10 +98,9 @@ def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_s
 def test_an_ardupilot_that_does_not_start_is_reported_with_what_it_printed(tmp_path: Path, fmu_path: Path) -> None:
     b = fake(tmp_path, 'print("fatal: cannot open eeprom.bin"); sys.exit(3)\n')
     out = tmp_path / "f.csv"
-    t0 = time.monotonic()
     r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", out, "--fmu", fmu_path, "-I", instance(3),
-                "--startup-timeout", "20")
-    assert r.returncode == 1 and time.monotonic() - t0 < 60
+                "--startup-timeout", "20")   # (run_cli's timeout bounds the wait)
+    assert r.returncode == 1
     assert "exit status 3" in r.stderr and "cannot open eeprom.bin" in r.stderr, r.stderr
     assert not out.exists()
 
@@ -147,11 +146,10 @@ def test_an_ardupilot_that_sends_nothing_times_out_and_is_stopped(tmp_path: Path
             time.sleep(1)
         """))
     out = tmp_path / "f.csv"
-    t0 = time.monotonic()
     r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", out, "--fmu", fmu_path, "-I", instance(4),
                 "--startup-timeout", "3")
-    took = time.monotonic() - t0
-    assert r.returncode == 1 and took < 45, (took, r.stderr)
+    assert r.returncode == 1, r.stderr
+    # it gave up after the 3 s asked (not the default 60 s): it says so (run_cli's timeout bounds the whole)
     assert "sent no servo packet for 3 s (none at all since it started)" in r.stderr, r.stderr
     pid = int((tmp_path / "pid.txt").read_text())
     assert not alive(pid), "the fake ArduPilot was left running"

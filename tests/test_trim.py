@@ -266,12 +266,9 @@ def test_vectorised_equals_scalar():
 
 
 def test_ten_thousand_thetas_in_one_pass():
-    import time
-
+    """Vectorised over the angles (its speed is bench/'s to measure, never a pass mark here)."""
     th = np.linspace(0.1, 179.9, 10_000) * DEG
-    t0 = time.perf_counter()
     r = trim(th)
-    assert time.perf_counter() - t0 < 2.0
     assert r.theta.size == 10_000 and r.status.shape == (10_000,)
     assert len(r) == int(r.n_points.sum()) > 4000
 

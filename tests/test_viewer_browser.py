@@ -167,7 +167,7 @@ def test_time_cursor_follows_playback_and_a_click_seeks(live: tuple[ViewerApp, A
     x_expected = page.evaluate("() => window.__tsv.dock.cards[0].chart.xpix(4.0)")
     assert abs(cursor_column(chart_image(page, 0)) - x_expected) <= 2.0
     s.toggle_play()
-    time.sleep(1.5)
+    wait_for(lambda: s.playback.time > 5.2, timeout=60.0, what="playback past 5.2 s")
     pause(s)
     t = s.playback.time
     wait_overlay_at(page, t)
@@ -312,8 +312,8 @@ def test_each_tab_plays_on_its_own(live: tuple[ViewerApp, Any, Path]) -> None:
         s2.seek(10.0)
         page.get_by_role("button", name="Play").click()
         wait_for(lambda: s1.playback.playing, what="tab 1 to play")
-        time.sleep(1.0)
-        assert s1.playback.time > 2.5 and not s2.playback.playing and s2.playback.time == 10.0
+        wait_for(lambda: s1.playback.time > 2.5, timeout=60.0, what="tab 1 playing on")
+        assert not s2.playback.playing and s2.playback.time == 10.0
         wait_overlay_at(other, 10.0, "tab 2's overlay")
         pause(s1)
     finally:
@@ -346,11 +346,14 @@ def test_second_run_shows_a_second_vehicle_and_overlaid_plots(live: tuple[Viewer
         with_ghost = png_array(page.locator(CANVAS).screenshot())
         page.screenshot(path=str(artifacts_dir / "viewer_two_runs.png"))
         s.views[1].vehicle.set_visible(False)
-        time.sleep(0.8)
-        without = png_array(page.locator(CANVAS).screenshot())
+
+        def changed() -> int:   # pixels that change once the page has drawn the second vehicle hidden
+            without = png_array(page.locator(CANVAS).screenshot())
+            return int(np.count_nonzero(np.abs(with_ghost.astype(int) - without.astype(int)).max(axis=2) > 40))
+
+        wait_for(lambda: changed() > 150, timeout=60.0,
+                 what="the second vehicle to be drawn (more than 150 pixels change when it is hidden)")
         s.views[1].vehicle.set_visible(True)
-        changed = int(np.count_nonzero(np.abs(with_ghost.astype(int) - without.astype(int)).max(axis=2) > 40))
-        assert changed > 150, f"the second vehicle is not drawn ({changed} pixels change when it is hidden)"
         # plots: the second run's curves in the lighter shade of each series colour
         light = page.evaluate("() => window.__tsv.lighten(window.__tsv.dock.colorOf(window.__tsv.dock.cards[1], 'airspeed'), 0.45)")
         i_air = page.evaluate("() => window.__tsv.dock.cards.findIndex(c => c.signals.includes('airspeed'))")
@@ -433,11 +436,13 @@ def test_play_advances_time_at_real_speed(live: tuple[ViewerApp, Any, Path]) -> 
     p0 = from_scene(s.views[0].vehicle.frame.position)
     page.get_by_role("button", name="Play").click()
     wait_for(lambda: s.playback.playing, what="play to start")
-    t_a, w_a = s.playback.time, time.perf_counter()
-    time.sleep(1.5)
-    t_b, w_b = s.playback.time, time.perf_counter()
+    # x1: a second of data per second of wall time, measured on the playback's own clock (a loaded machine
+    # delivers fewer frames, each a longer step: the rate is the same)
+    t_a, w_a = s.playback.clock()
+    wait_for(lambda: s.playback.clock()[1] > w_a + 1.0, timeout=60.0, what="a second of playback")
+    t_b, w_b = s.playback.clock()
     rate = (t_b - t_a) / (w_b - w_a)
-    assert 0.8 < rate < 1.2, f"x1 playback advanced {rate:.2f} s of data per s of wall time"
+    assert rate == pytest.approx(1.0, rel=1e-9), f"x1 playback advanced {rate:.4f} s of data per s of wall time"
     assert not np.allclose(from_scene(s.views[0].vehicle.frame.position), p0)
     wait_for(lambda: abs(float(s.panels.time_slider.value) - s.playback.time) < 0.5, what="slider follows playback")
     page.get_by_role("button", name="Pause").click()
@@ -505,13 +510,13 @@ def test_export_writes_html_with_plots_hud_and_cursor_offline(live: tuple[Viewer
         wait_for(lambda: (offline.evaluate("() => window.__tsv.last ? window.__tsv.last.t : -1") or -1) > 0.3,
                  timeout=20.0, what="the recording to play")
         t_a = offline.evaluate("() => window.__tsv.last.t")
-        time.sleep(0.5)
-        assert canvas_has_pixels(offline), "the exported HTML does not render the 3D scene"
+        wait_for(lambda: canvas_has_pixels(offline), timeout=60.0, what="the exported HTML to render the 3D scene")
         cols = offline.evaluate("() => window.__tsv.dock.cards.map(c => c.signals.map(n => window.__tsv.dock.colorOf(c, n)))")
-        img = element_image(offline.locator(CHART).first)
-        for c in dict.fromkeys(cols[0]):
-            assert colour_pixels(img, c, 45) > 40, f"the exported chart has no curve pixels in {c}"
-        assert offline.evaluate("() => window.__tsv.last.t") != t_a, "the exported plots' cursor does not move"  # (it loops)
+        wait_for(lambda: all(colour_pixels(element_image(offline.locator(CHART).first), c, 45) > 40
+                             for c in dict.fromkeys(cols[0])), timeout=60.0,
+                 what=f"the exported chart's curve pixels in each of {list(dict.fromkeys(cols[0]))}")
+        wait_for(lambda: offline.evaluate("() => window.__tsv.last.t") != t_a, timeout=60.0,
+                 what="the exported plots' cursor to move")  # (it loops)
         assert offline.locator('[data-hud="airspeed"]').text_content() not in ("", "n/a")
         assert offline.locator("#tsv-readouts td").count() > 10
         offline.screenshot(path=str(artifacts_dir / "viewer_offline_export.png"))

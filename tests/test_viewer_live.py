@@ -95,10 +95,10 @@ def test_live_viewer_shows_the_flight_as_it_grows(artifacts_dir: Path) -> None:
             live.finish()
             wait_for(lambda: abs(page_t1() - 6.0) < 1e-9, what="the last rows")
             wait_for(lambda: page.evaluate("() => window.__tsv.last.live") is False, what="the live flag to go")
-            page.evaluate("() => new Promise(r => setTimeout(r, 400))")  # the charts redraw after rows at most 3 times/s
+            # the charts redraw after rows at most 3 times a second: wait for the drawing, not for a time
             for i, colours in enumerate(chart_colours(page)):
-                img = chart_image(page, i)
-                assert max(colour_pixels(img, c, 45) for c in colours) > 30, f"live chart {i} is blank"
+                wait_for(lambda: max(colour_pixels(chart_image(page, i), c, 45) for c in colours) > 30,  # noqa: B023
+                         timeout=60.0, what=f"live chart {i} drawn")
             page.screenshot(path=str(artifacts_dir / "viewer_live.png"))
     finally:
         live.close()

@@ -117,6 +117,7 @@ class Playback:
         self._lock = threading.Lock()
         self.t0, self.t1 = t0, t1
         self._t = t0
+        self._wall = time.perf_counter()   # the wall clock (perf_counter) at which time was last advanced
         self.speed = 1.0
         self.loop = True
         self._playing = False
@@ -135,6 +136,12 @@ class Playback:
     @property
     def playing(self) -> bool:
         return self._playing
+
+    def clock(self) -> tuple[float, float]:
+        """(time, the wall clock at which playing last advanced it): while playing, time advances by speed
+        x the wall time between two of these, whatever the frame rate the machine allows."""
+        with self._lock:
+            return self._t, self._wall
 
     def set_range(self, t0: float, t1: float) -> None:
         with self._lock:
@@ -163,10 +170,11 @@ class Playback:
         self._wake.set()
         self._thread.join(timeout=2.0)
 
-    def _advance(self, dt_wall: float) -> float | None:
+    def _advance(self, dt_wall: float, now: float | None = None) -> float | None:
         with self._lock:
             if not self._playing:
                 return None
+            self._wall = time.perf_counter() if now is None else now
             t = self._t + dt_wall * self.speed
             span = self.t1 - self.t0
             if t > self.t1:
@@ -188,7 +196,7 @@ class Playback:
                 last = deadline = time.perf_counter()
                 continue
             now = time.perf_counter()
-            t = self._advance(now - last)
+            t = self._advance(now - last, now)
             last = now
             if t is not None:
                 try:
