@@ -74,8 +74,8 @@ WIND = {"wind_n", "wind_e", "wind_d"}
 # The internal-step budget of one communication step (fmu_src/solver.h, SOLVER_MAX_STEPS): a step
 # that needs more steps of at most max_step (adaptive) or fixed_step (RK4) is refused at once.
 STEP_BUDGET = 1_000_000
-# No single FMI call may take longer than this, on any input the fuzzer sends (wall time of the C
-# call; loose enough for a loaded 2-core machine: the slowest legitimate call here is a 3 s step at
+# No single FMI call may take longer than this, on any input the fuzzer sends (CPU time of the C call,
+# so that other work on the machine does not count: the slowest legitimate call here is a 3 s step at
 # 1 ms RK4, about 10 ms; a 1e9 s step used to run 1e6 internal steps, 2-9 s, before refusing).
 SLOWEST_CALL_BOUND = 0.5  # s
 
@@ -199,18 +199,19 @@ def load_model(directory: Path) -> Model:
 
 
 class SlowestCall:
-    """The longest single FMI call of a run (wall time of the C function alone) and its arguments."""
+    """The longest single FMI call of a run and its arguments: the CPU time of the C function alone (this
+    thread's, time.thread_time), which a loaded machine does not stretch as it stretches wall time."""
 
     def __init__(self) -> None:
         self.seconds, self.what = 0.0, "none"
 
     def wrap(self, name: str, f):  # type: ignore[no-untyped-def]
         def timed(*args):  # type: ignore[no-untyped-def]
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             try:
                 return f(*args)
             finally:
-                dt = time.perf_counter() - t0
+                dt = time.thread_time() - t0
                 if dt > self.seconds:
                     shown = ", ".join(repr(a) if isinstance(a, (int, float)) else "." for a in args)
                     self.seconds, self.what = dt, f"{name}({shown})"
@@ -1057,10 +1058,10 @@ def test_a_step_beyond_the_internal_step_budget_is_refused_at_once(fmi: int, sol
         s.doStep(0.0, 0.01)
         before = list(get_pos())
         for h in (1e9, 1e308, STEP_BUDGET * hmax * 1.01):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()   # CPU time: the machine's other work does not count
             with pytest.raises(Exception, match="status 3"):
                 s.doStep(0.01, h)
-            took = time.perf_counter() - t0
+            took = time.thread_time() - t0
             assert took < SLOWEST_CALL_BOUND, f"doStep(0.01, {h:g}) took {took:.3f} s before refusing"
             msg = messages()[-1]
             assert "too many internal steps" in msg and f"{hmax_name} = {hmax:g} s" in msg, msg
