@@ -49,6 +49,13 @@ def fake(tmp_path: Path, body: str) -> Path:
     return p
 
 
+def never_started(tmp_path: Path) -> Path:
+    """A stand-in arduplane for runs refused before anything starts (so that they need no ArduPlane build):
+    were it started, it would leave never/pid.txt."""
+    (tmp_path / "never").mkdir(exist_ok=True)
+    return fake(tmp_path / "never", "sys.exit(1)\n")
+
+
 def test_no_ardupilot_binary_is_refused_before_anything_starts(tmp_path: Path, fmu_path: Path) -> None:
     out = tmp_path / "f.csv"
     r = run_cli("--mission", "circuit", "--ardupilot", tmp_path / "nope", "--out", out, "--fmu", fmu_path)
@@ -87,10 +94,12 @@ def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_s
         (["--mission", "circuit", "--ardupilot", tmp_path], "is a directory without arduplane or "
          "build/sitl/bin/arduplane"),
     ]
+    never = never_started(tmp_path)
     for args, words in cases:
-        r = run_cli(*args, "--fmu", fmu_path, "-I", instance(2), "--startup-timeout", "5")
+        r = run_cli("--ardupilot", never, *args, "--fmu", fmu_path, "-I", instance(2), "--startup-timeout", "5")
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert "started" not in r.stdout, (args, r.stdout)
+    assert not (never.parent / "pid.txt").exists()
     assert {p: p.read_bytes() for p in before} == before
     assert not (tmp_path / "f.csv").exists() and not (tmp_path / "flight.bin").exists()
 
@@ -189,21 +198,24 @@ def test_bad_files_and_options_are_refused_before_anything_starts(tmp_path: Path
         (["--attach", "--mission", "circuit"], "--attach serves"),
         (["--out", tmp_path / "no" / "f.csv"], "does not exist"),
     ]
+    never = never_started(tmp_path)
     for extra, words in cases:
-        args = ["--fmu", fmu_path, "--out", out, "-I", instance(6), *extra]
+        args = ["--ardupilot", never, "--fmu", fmu_path, "--out", out, "-I", instance(6), *extra]
         if "--mission" not in extra:
             args = ["--mission", "circuit", *args]
         r = run_cli(*args, timeout=60)
         assert r.returncode == 2 and words in r.stderr and r.stderr.startswith("error: "), (extra, r.stderr)
-    assert not out.exists()
+    assert not out.exists() and not (never.parent / "pid.txt").exists()
 
 
 def test_ports_in_use_are_refused_naming_the_instance(tmp_path: Path, fmu_path: Path) -> None:
     tcp, udp = ports(instance(7))
+    never = never_started(tmp_path)
     u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     u.bind(("127.0.0.1", udp))
     try:
-        r = run_cli("--mission", "circuit", "--fmu", fmu_path, "--out", tmp_path / "f.csv", "-I", instance(7))
+        r = run_cli("--mission", "circuit", "--ardupilot", never, "--fmu", fmu_path, "--out", tmp_path / "f.csv",
+                    "-I", instance(7))
         assert r.returncode == 2 and f"UDP port {udp}" in r.stderr and "pick another instance" in r.stderr
     finally:
         u.close()
@@ -211,7 +223,8 @@ def test_ports_in_use_are_refused_naming_the_instance(tmp_path: Path, fmu_path: 
     t.bind(("127.0.0.1", tcp))
     t.listen(1)
     try:
-        r = run_cli("--mission", "circuit", "--fmu", fmu_path, "--out", tmp_path / "f.csv", "-I", instance(7))
+        r = run_cli("--mission", "circuit", "--ardupilot", never, "--fmu", fmu_path, "--out", tmp_path / "f.csv",
+                    "-I", instance(7))
         assert r.returncode == 2 and f"TCP port {tcp}" in r.stderr
     finally:
         t.close()
