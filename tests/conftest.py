@@ -99,8 +99,8 @@ def built_fmus(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPath
     FMUs, the system files and the compiled master beside them, built by ``python build.py`` once per
     state of the sources (pytest's cache ``.pytest_cache/d/fmus/<hash>/``; without the cache plugin, the
     run's shared temp dir).  Tests must not write into that directory."""
-    cache = (request.config.cache.mkdir("fmus") if request.config.cache is not None
-             else tmp_path_factory.getbasetemp().parent / "fmus")
+    plugin_cache = getattr(request.config, "cache", None)   # (absent with -p no:cacheprovider)
+    cache = plugin_cache.mkdir("fmus") if plugin_cache is not None else tmp_path_factory.getbasetemp().parent / "fmus"
     d = shared_build(Path(cache), source_hash(), _build_all)
     return d / "TailSitter.fmu", d / "TailSitter-fmi3.fmu"
 
