@@ -6,6 +6,7 @@ by the real ArduPlane in tests/test_sitl_flight.py.)"""
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
 import subprocess
@@ -208,26 +209,40 @@ def test_bad_files_and_options_are_refused_before_anything_starts(tmp_path: Path
     assert not out.exists() and not (never.parent / "pid.txt").exists()
 
 
+def _hold_ports(k: int) -> tuple[int, socket.socket, socket.socket] | None:
+    """Instance ``instance(k)`` with its UDP (JSON) and TCP (MAVLink) ports bound here at once, or None when
+    a process that takes no claim (another checkout's ArduPlane) got one of them first."""
+    n = instance(k)
+    tcp, udp = ports(n)
+    u, t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket()
+    try:
+        u.bind(("127.0.0.1", udp))
+        t.bind(("127.0.0.1", tcp))
+        t.listen(1)
+    except OSError as e:
+        assert e.errno == errno.EADDRINUSE, e
+        u.close(), t.close()
+        return None
+    return n, u, t
+
+
 def test_ports_in_use_are_refused_naming_the_instance(tmp_path: Path, fmu_path: Path) -> None:
-    tcp, udp = ports(instance(7))
+    """The JSON port in use (checked first), then the MAVLink port: each refused naming it and the instance."""
     never = never_started(tmp_path)
-    u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    u.bind(("127.0.0.1", udp))
+    held = next(h for h in (_hold_ports(k) for k in (7, 19, 20, 21)) if h is not None)
+    n, u, t = held
+    tcp, udp = ports(n)
     try:
         r = run_cli("--mission", "circuit", "--ardupilot", never, "--fmu", fmu_path, "--out", tmp_path / "f.csv",
-                    "-I", instance(7))
-        assert r.returncode == 2 and f"UDP port {udp}" in r.stderr and "pick another instance" in r.stderr
-    finally:
+                    "-I", n)
+        assert r.returncode == 2 and f"UDP port {udp}" in r.stderr and "pick another instance" in r.stderr, r.stderr
         u.close()
-    t = socket.socket()
-    t.bind(("127.0.0.1", tcp))
-    t.listen(1)
-    try:
         r = run_cli("--mission", "circuit", "--ardupilot", never, "--fmu", fmu_path, "--out", tmp_path / "f.csv",
-                    "-I", instance(7))
-        assert r.returncode == 2 and f"TCP port {tcp}" in r.stderr
+                    "-I", n)
+        assert r.returncode == 2 and f"TCP port {tcp}" in r.stderr, r.stderr
     finally:
-        t.close()
+        u.close(), t.close()
+    assert not (never.parent / "pid.txt").exists()
 
 
 def test_servo_packets_the_bridge_refuses_do_not_leave_a_half_written_csv(tmp_path: Path, fmu_path: Path) -> None:

@@ -65,6 +65,7 @@ def test_a_build_that_is_there_is_used(component, tmp_path: Path) -> None:  # ty
 
 
 def test_px4_is_asked_for_the_same_way(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.delenv(REQUIRE_ENV, raising=False)   # (CI sets it: here the skip itself is under test)
     monkeypatch.setenv("TAILSITTER_PX4", str(tmp_path / "nope"))
     sitl_support._look.cache_clear()
     try:
