@@ -57,30 +57,18 @@ def _ardupilot() -> Path:
 
 
 PX4_ENV = "TAILSITTER_PX4"
-PX4_SHARED = ROOT.parent / "shared" / "px4" / "bin" / "px4"   # this project's machines (shared/px4/README.md)
 
 
-def _px4_candidate() -> Path | None:
-    given = os.environ.get(PX4_ENV)
-    if given:
-        p = Path(given).expanduser()
-        for sub in ("bin/px4", "build/px4_sitl_default/bin/px4"):
-            if p.is_dir() and (p / sub).is_file():
-                return p / sub
-        return p
-    return PX4_SHARED if PX4_SHARED.is_file() else None
+def _px4_shared() -> Path:
+    from tailsitter_fmu.sitl.px4 import SHARED_BUILD
+
+    return SHARED_BUILD
 
 
 def _px4() -> Path:
-    try:   # the library's own search, once it has one
-        from tailsitter_fmu.sitl.px4 import find_binary   # type: ignore[import-not-found]
-    except ImportError:
-        p = _px4_candidate()
-        if p is None or not (p.is_file() and os.access(p, os.X_OK)):
-            raise FileNotFoundError(f"${PX4_ENV} = {os.environ.get(PX4_ENV)!r}: not an executable PX4 SITL binary "
-                                    "(bin/px4 of a px4_sitl_default build)") from None
-        return p.resolve()
-    return Path(find_binary())
+    from tailsitter_fmu.sitl.px4 import find_build
+
+    return find_build().binary
 
 
 COMPONENTS = {
@@ -97,8 +85,8 @@ COMPONENTS = {
         "no --px4, no $TAILSITTER_PX4, no ../shared/px4/ beside the checkout",
         "build PX4 v1.16.0 for SITL (git clone --recurse-submodules -b v1.16.0 "
         "https://github.com/PX4/PX4-Autopilot.git; cd PX4-Autopilot; make px4_sitl_default) and run the tests with "
-        "--px4 PATH or $TAILSITTER_PX4=PATH (the checkout or its build/px4_sitl_default/bin/px4)",
-        lambda: bool(os.environ.get(PX4_ENV)) or PX4_SHARED.is_file(), _px4),
+        "--px4 PATH or $TAILSITTER_PX4=PATH (the checkout, its build/px4_sitl_default or its bin/px4)",
+        lambda: bool(os.environ.get(PX4_ENV)) or _px4_shared().is_dir(), _px4),
 }
 
 

@@ -91,7 +91,7 @@ def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_s
          "byte 0 is 0xff"),
         (["--mission", "circuit", "--params", binary], "parameter file '" + str(binary) + "' is not a text (UTF-8) "
          "file"),
-        (["--mission", ""], "--mission '': name a waypoint file"),
+        (["--mission", ""], "--mission '': name a mission file"),
         (["--mission", "circuit", "--ardupilot", tmp_path], "is a directory without arduplane or "
          "build/sitl/bin/arduplane"),
     ]
@@ -211,10 +211,11 @@ def test_bad_files_and_options_are_refused_before_anything_starts(tmp_path: Path
 
 def _hold_ports(k: int) -> tuple[int, socket.socket, socket.socket] | None:
     """Instance ``instance(k)`` with its UDP (JSON) and TCP (MAVLink) ports bound here at once, or None when
-    a process that takes no claim (another checkout's ArduPlane) got one of them first."""
+    a process that takes no claim (another checkout's ArduPlane, one started by hand) got one first."""
     n = instance(k)
     tcp, udp = ports(n)
     u, t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket()
+    t.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # (as ArduPilot binds it: a TIME_WAIT is no obstacle)
     try:
         u.bind(("127.0.0.1", udp))
         t.bind(("127.0.0.1", tcp))

@@ -72,7 +72,7 @@ def test_px4_is_asked_for_the_same_way(monkeypatch: pytest.MonkeyPatch, tmp_path
         with pytest.raises(FAIL, match="the PX4 SITL binary given is not usable"):
             require("px4")
         monkeypatch.delenv("TAILSITTER_PX4")
-        monkeypatch.setattr(sitl_support, "PX4_SHARED", tmp_path / "absent" / "px4")
+        monkeypatch.setattr("tailsitter_fmu.sitl.px4.SHARED_BUILD", tmp_path / "absent" / "px4")
         sitl_support._look.cache_clear()
         with pytest.raises(SKIP, match=r"needs the PX4 SITL binary.*--px4 PATH or \$TAILSITTER_PX4"):
             require("px4")
