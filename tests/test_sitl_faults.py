@@ -6,6 +6,7 @@ by the real ArduPlane in tests/test_sitl_flight.py.)"""
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
 import subprocess
@@ -49,6 +50,13 @@ def fake(tmp_path: Path, body: str) -> Path:
     return p
 
 
+def never_started(tmp_path: Path) -> Path:
+    """A stand-in arduplane for runs refused before anything starts (so that they need no ArduPlane build):
+    were it started, it would leave never/pid.txt."""
+    (tmp_path / "never").mkdir(exist_ok=True)
+    return fake(tmp_path / "never", "sys.exit(1)\n")
+
+
 def test_no_ardupilot_binary_is_refused_before_anything_starts(tmp_path: Path, fmu_path: Path) -> None:
     out = tmp_path / "f.csv"
     r = run_cli("--mission", "circuit", "--ardupilot", tmp_path / "nope", "--out", out, "--fmu", fmu_path)
@@ -87,10 +95,12 @@ def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_s
         (["--mission", "circuit", "--ardupilot", tmp_path], "is a directory without arduplane or "
          "build/sitl/bin/arduplane"),
     ]
+    never = never_started(tmp_path)
     for args, words in cases:
-        r = run_cli(*args, "--fmu", fmu_path, "-I", instance(2), "--startup-timeout", "5")
+        r = run_cli("--ardupilot", never, *args, "--fmu", fmu_path, "-I", instance(2), "--startup-timeout", "5")
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
         assert "started" not in r.stdout, (args, r.stdout)
+    assert not (never.parent / "pid.txt").exists()
     assert {p: p.read_bytes() for p in before} == before
     assert not (tmp_path / "f.csv").exists() and not (tmp_path / "flight.bin").exists()
 
@@ -98,12 +108,39 @@ def test_inputs_and_outputs_that_would_lose_a_file_are_refused_before_anything_s
 def test_an_ardupilot_that_does_not_start_is_reported_with_what_it_printed(tmp_path: Path, fmu_path: Path) -> None:
     b = fake(tmp_path, 'print("fatal: cannot open eeprom.bin"); sys.exit(3)\n')
     out = tmp_path / "f.csv"
-    t0 = time.monotonic()
     r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", out, "--fmu", fmu_path, "-I", instance(3),
-                "--startup-timeout", "20")
-    assert r.returncode == 1 and time.monotonic() - t0 < 60
+                "--startup-timeout", "20")   # (run_cli's timeout bounds the wait)
+    assert r.returncode == 1
     assert "exit status 3" in r.stderr and "cannot open eeprom.bin" in r.stderr, r.stderr
     assert not out.exists()
+
+
+def test_an_ardupilot_that_dies_is_reported_with_its_repeated_lines_once(tmp_path: Path, fmu_path: Path) -> None:
+    """ArduPilot prints "Loaded defaults from ..." once per parameter file every time it reads them: a run of
+    identical lines is shown once with its count, so that the lines before it (the reason) still show."""
+    b = fake(tmp_path, textwrap.dedent("""
+        print("Starting sketch 'ArduPlane'")
+        print("Config error: SERVO1_FUNCTION out of range")
+        for _ in range(8):
+            print("Loaded defaults from /somewhere/mavion.parm")
+        print("Loaded defaults from /somewhere/other.parm")
+        sys.exit(3)
+        """))
+    r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", tmp_path / "f.csv", "--fmu", fmu_path,
+                "-I", instance(9), "--startup-timeout", "20")
+    assert r.returncode == 1 and "exit status 3" in r.stderr, r.stderr
+    said = r.stderr[r.stderr.index("it printed:"):].splitlines()[1:]
+    assert said == ["Starting sketch 'ArduPlane'", "Config error: SERVO1_FUNCTION out of range",
+                    "Loaded defaults from /somewhere/mavion.parm (8 times)",
+                    "Loaded defaults from /somewhere/other.parm"], r.stderr
+
+
+def test_repeated_lines_collapse_in_order_with_their_count() -> None:
+    from tailsitter_fmu.sitl.ardupilot import collapse_repeats
+
+    assert collapse_repeats([]) == []
+    assert collapse_repeats(["a", "a", "b", "a", "c", "c", "c"]) == ["a (2 times)", "b", "a", "c (3 times)"]
+    assert collapse_repeats(["x"] * 8) == ["x (8 times)"]
 
 
 @pytest.mark.parametrize("ignore_term", [False, True])
@@ -119,11 +156,10 @@ def test_an_ardupilot_that_sends_nothing_times_out_and_is_stopped(tmp_path: Path
             time.sleep(1)
         """))
     out = tmp_path / "f.csv"
-    t0 = time.monotonic()
     r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", out, "--fmu", fmu_path, "-I", instance(4),
                 "--startup-timeout", "3")
-    took = time.monotonic() - t0
-    assert r.returncode == 1 and took < 45, (took, r.stderr)
+    assert r.returncode == 1, r.stderr
+    # it gave up after the 3 s asked (not the default 60 s): it says so (run_cli's timeout bounds the whole)
     assert "sent no servo packet for 3 s (none at all since it started)" in r.stderr, r.stderr
     pid = int((tmp_path / "pid.txt").read_text())
     assert not alive(pid), "the fake ArduPilot was left running"
@@ -141,7 +177,7 @@ def test_an_ardupilot_that_sends_garbage_is_refused_naming_the_packet(tmp_path: 
             time.sleep(0.5)
         """)
     r = run_cli("--mission", "circuit", "--ardupilot", b, "--out", tmp_path / "f.csv", "--fmu", fmu_path,
-                "-I", instance(5), "--startup-timeout", "20")
+                "-I", instance(9), "--startup-timeout", "20")
     assert r.returncode == 1
     assert "40 bytes with magic 4242" in r.stderr and "not an ArduPilot JSON servo packet" in r.stderr, r.stderr
     assert not alive(int((tmp_path / "pid.txt").read_text()))
@@ -163,33 +199,51 @@ def test_bad_files_and_options_are_refused_before_anything_starts(tmp_path: Path
         (["--attach", "--mission", "circuit"], "--attach serves"),
         (["--out", tmp_path / "no" / "f.csv"], "does not exist"),
     ]
+    never = never_started(tmp_path)
     for extra, words in cases:
-        args = ["--fmu", fmu_path, "--out", out, "-I", instance(6), *extra]
+        args = ["--ardupilot", never, "--fmu", fmu_path, "--out", out, "-I", instance(6), *extra]
         if "--mission" not in extra:
             args = ["--mission", "circuit", *args]
         r = run_cli(*args, timeout=60)
         assert r.returncode == 2 and words in r.stderr and r.stderr.startswith("error: "), (extra, r.stderr)
-    assert not out.exists()
+    assert not out.exists() and not (never.parent / "pid.txt").exists()
+
+
+def _hold_ports(k: int) -> tuple[int, socket.socket, socket.socket] | None:
+    """Instance ``instance(k)`` with its UDP (JSON) and TCP (MAVLink) ports bound here at once, or None when
+    a process that takes no claim (another checkout's ArduPlane, one started by hand) got one first."""
+    n = instance(k)
+    tcp, udp = ports(n)
+    u, t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket()
+    t.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # (as ArduPilot binds it: a TIME_WAIT is no obstacle)
+    try:
+        u.bind(("127.0.0.1", udp))
+        t.bind(("127.0.0.1", tcp))
+        t.listen(1)
+    except OSError as e:
+        assert e.errno == errno.EADDRINUSE, e
+        u.close(), t.close()
+        return None
+    return n, u, t
 
 
 def test_ports_in_use_are_refused_naming_the_instance(tmp_path: Path, fmu_path: Path) -> None:
-    tcp, udp = ports(instance(7))
-    u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    u.bind(("127.0.0.1", udp))
+    """The JSON port in use (checked first), then the MAVLink port: each refused naming it and the instance."""
+    never = never_started(tmp_path)
+    held = next(h for h in (_hold_ports(k) for k in (7, 19, 20, 21)) if h is not None)
+    n, u, t = held
+    tcp, udp = ports(n)
     try:
-        r = run_cli("--mission", "circuit", "--fmu", fmu_path, "--out", tmp_path / "f.csv", "-I", instance(7))
-        assert r.returncode == 2 and f"UDP port {udp}" in r.stderr and "pick another instance" in r.stderr
-    finally:
+        r = run_cli("--mission", "circuit", "--ardupilot", never, "--fmu", fmu_path, "--out", tmp_path / "f.csv",
+                    "-I", n)
+        assert r.returncode == 2 and f"UDP port {udp}" in r.stderr and "pick another instance" in r.stderr, r.stderr
         u.close()
-    t = socket.socket()
-    t.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # (as ArduPilot binds it: a TIME_WAIT is no obstacle)
-    t.bind(("127.0.0.1", tcp))
-    t.listen(1)
-    try:
-        r = run_cli("--mission", "circuit", "--fmu", fmu_path, "--out", tmp_path / "f.csv", "-I", instance(7))
-        assert r.returncode == 2 and f"TCP port {tcp}" in r.stderr
+        r = run_cli("--mission", "circuit", "--ardupilot", never, "--fmu", fmu_path, "--out", tmp_path / "f.csv",
+                    "-I", n)
+        assert r.returncode == 2 and f"TCP port {tcp}" in r.stderr, r.stderr
     finally:
-        t.close()
+        u.close(), t.close()
+    assert not (never.parent / "pid.txt").exists()
 
 
 def test_servo_packets_the_bridge_refuses_do_not_leave_a_half_written_csv(tmp_path: Path, fmu_path: Path) -> None:

@@ -6,7 +6,7 @@ is PX4's simulator: PX4 connects to TCP 4560 + N).  With ``--mission FILE`` (or 
 shipped one) it starts the autopilot, uploads the mission, arms, flies it and prints a summary; the exit
 status is 1 when the vehicle did not land upright on its tail.  Without it, it starts the autopilot and
 serves it until it stops; with ``--attach`` it serves an autopilot started elsewhere.  The flight is
-written as a result CSV (``python -m viewer FILE``) and the autopilot's own log beside it (ArduPilot's
+written as a result CSV (``tailsitter-viewer FILE``) and the autopilot's own log beside it (ArduPilot's
 .bin, PX4's .ulg).
 """
 
@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from . import UserError, cli_default_fmu
+from .ending import SIGINT_STATUS
 from ..parameters import ParameterError, load_parameter_file, parse_assignments
 
 SHIPPED_FILES = {"ardupilot": ("mavion.parm", "mavion-mixer.toml", "circuit.waypoints"),
@@ -250,13 +251,19 @@ def run(args: argparse.Namespace) -> int:
                  else "PX4's log is in the log/ folder of the PX4 you started")
         kept = f" and {who}'s log {result.log}" if result.log else (f" ({where})" if args.attach else "")
         print(f"wrote {out}{kept}")
+    if result.interrupted:   # Ctrl-C: what was flown is kept (above); no serving on (cli/ending.py)
+        if live is not None:
+            live.close()
+        sys.stdout.flush()   # what it wrote, then that it was interrupted, in that order in one pipe too
+        print("interrupted", file=sys.stderr)
+        return SIGINT_STATUS
     if result.error:
         print(f"error: {result.error}", file=sys.stderr)
     if live is not None:
-        print(f"live view: still serving the flight at {live.url} (Ctrl-C stops)", flush=True)
-        try:
-            import time
+        import time
 
+        try:   # the flight is written: from here Ctrl-C is how it ends, with the flight's own status
+            print(f"live view: still serving the flight at {live.url} (Ctrl-C stops)", flush=True)
             while True:
                 time.sleep(3600)
         except KeyboardInterrupt:

@@ -20,6 +20,12 @@ class SitlError(RuntimeError):
     """A SITL run that cannot start or did not finish; the message says why."""
 
 
+def say_now(text: str) -> None:
+    """A line of the run's progress, on standard output at once (also into a pipe: ``| tee flight.txt``, a
+    test waiting for it), not when the buffer fills or the run ends."""
+    print(text, flush=True)
+
+
 def data_file(name: str) -> Path:
     return Path(__file__).resolve().parent / "data" / name
 
@@ -49,7 +55,7 @@ class Config:
     packet_timeout: float = 10.0             # s (wall) without a packet: the autopilot stopped
     ready_timeout: float = 180.0             # s (simulated) for the pre-arm checks
     on_rows: Callable[[np.ndarray], None] | None = None
-    say: Callable[[str], None] = print
+    say: Callable[[str], None] = say_now
     spin_us: int = 0                         # us the bridge spins for each packet before it blocks (bench/README.md)
     cpu: int | str | None = "auto"           # the autopilot and the bridge's thread on one core (affinity.py): "auto" a
                                              # free core claimed for the flight, N that core, None not pinned
@@ -65,6 +71,7 @@ class Result:
     error: str | None = None
     bridge: object | None = None              # the bridge's counters at the end (packets, time per part)
     cpu: int | None = None                    # the core the autopilot and the bridge were pinned to (None: not pinned)
+    interrupted: bool = False                 # Ctrl-C ended it (error is "interrupted")
 
 
 

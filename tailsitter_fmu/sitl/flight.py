@@ -26,6 +26,7 @@ from typing import Protocol
 import numpy as np
 
 from ..files import check_writable
+from ..flight.phases import CODES, PHASES
 from ..parameters import check as check_parameters
 from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
@@ -37,7 +38,7 @@ from .environment import Environment
 from .mavlink import Link, LinkError, VehicleState
 from .mixer import Mixer
 from .px4_flight import Px4Autopilot
-from .session import RECORD_COLUMNS, Session, SessionError
+from .session import RECORD_COLUMNS, Session, SessionError, phase_of
 from .summary import summarise
 
 AUTOPILOTS = ("ardupilot", "px4")
@@ -156,7 +157,12 @@ def fly_to_disarm(link: Link, session: Session, cfg: Config) -> None:
     """After the mission started: until the vehicle disarms (SitlError past the time limit, SessionError on
     a crash or a fault), then LOG_FLUSH s more for the autopilot's log."""
     t_end = session.t + cfg.time_limit
+    phase = CODES["ground"]   # armed, standing on its tail
     while not link.wait(lambda s: not s.armed, "the vehicle to disarm", 1.0, wall_timeout=1.0, quiet=True):
+        now = phase_of(link.state, session.commands)
+        if now != phase:   # the flight as it goes (a second late at most): what the live view and its tests wait for
+            cfg.say(f"t = {session.t:6.1f} s: {PHASES[now]}")
+            phase = now
         session.check()
         if session.t > t_end:
             raise SitlError(f"the mission did not end within {cfg.time_limit:g} s (simulated): still armed in "
@@ -186,6 +192,7 @@ def run(cfg: Config) -> Result:
     bridge_status = None
     core: affinity.Claim | None = None
     cpu: int | None = None
+    interrupted = False
     try:
         every = max(1, int(round(ap.frame_rate / cfg.record_rate)))
         bridge = ap.open_bridge(cfg, u, mixer, start, every)
@@ -229,7 +236,7 @@ def run(cfg: Config) -> Result:
             if session.error:
                 error = f"the bridge stopped: {session.error}"
     except KeyboardInterrupt:
-        error = "interrupted"
+        error, interrupted = "interrupted", True
     finally:
         stop_serving()
         if ap.process is not None:
@@ -259,7 +266,7 @@ def run(cfg: Config) -> Result:
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
-    return Result(rows, summary, log, texts, wall, error, bridge_status, cpu)
+    return Result(rows, summary, log, texts, wall, error, bridge_status, cpu, interrupted)
 
 
 def _died_badly(proc: Process) -> bool:

@@ -15,7 +15,7 @@ Results directory::
     summary.png    the success rate with its interval; Monte Carlo: rate and figures against each
                    varied quantity; heat maps (2-D grids), lines (1-D grids)
     runs/<id>.csv  with keep_trajectories (fmu and scenario kinds): each run's trajectory in FMPy's
-                   CSV layout, for ``python -m viewer``; a sitl study keeps every failed flight's CSV and
+                   CSV layout, for ``tailsitter-viewer``; a sitl study keeps every failed flight's CSV and
                    ArduPilot's log (runs/<id>.csv, runs/<id>.bin), and every flight's with keep_trajectories
     campaign.md, campaign.png  a sitl study's summary (studies/sitl_report.py)
 """
@@ -717,7 +717,7 @@ def summary_text(res: SweepResult, max_failures: int = 5) -> str:
     lines.append("wrote " + ", ".join(str(p) for k, p in res.files.items() if k != "runs"))
     if "runs" in res.files and s.kind != "sitl":
         some = next((r.id for r in res.records if (res.files["runs"] / f"{r.id}.csv").exists()), "<id>")
-        lines.append(f"trajectories in {res.files['runs']}/; open one with: python -m viewer "
+        lines.append(f"trajectories in {res.files['runs']}/; open one with: tailsitter-viewer "
                      f"{res.files['runs'] / (some + '.csv')}")
     if res.n_pending:
         lines.append("run the same command again to do the pending runs (finished runs are not redone)")
