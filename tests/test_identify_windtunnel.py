@@ -347,4 +347,5 @@ def test_a_parameter_held_on_its_bound_is_reported_held(tmp_path) -> None:
         out = tmp_path / "v.toml"
         rc, err = _cli_error(["identify", "windtunnel", str(path), "--out", str(out)])
         assert rc == 0 and err == "", err
-        assert re.search(r"Cd0 = 0\.000100000\d*  # held at its bound by a constraint, not estimated", out.read_text())
+        m = re.search(r"Cd0 = (\S+)  # held at its bound by a constraint, not estimated", out.read_text())
+        assert m and float(m.group(1)) == pytest.approx(1e-4, rel=1e-9), out.read_text()     # at the margin

@@ -32,7 +32,7 @@ from .lsq import Fit, Problem, fit
 from .regressors import Regressors, coefficients, regressors
 
 COMPONENTS = ("accel_x", "accel_y", "accel_z", "angacc_x", "angacc_y", "angacc_z")
-HAC_SECONDS = 0.5   # the residual correlation the flight's standard errors allow for
+JACKKNIFE_BLOCKS = 10   # the block jackknife's blocks (docs/identification.md, "Standard errors")
 
 
 @dataclass
@@ -174,13 +174,19 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
         return np.vstack([g.model(p) for g in parts])
 
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
-    lag = max(int(round(HAC_SECONDS / min(s.h for s in segs))), max(s.window for s in segs))
+    shortest = max(s.window for s in segs)
     what = "the flight" if len(segs) == 1 else f"the {len(segs)} flights"
-    f = fit(Problem(names, dict(params), model, y, COMPONENTS, cons, lag, what, (0, 0, 0, 1, 1, 1)))
+    f = fit(Problem(names, dict(params), model, y, COMPONENTS, cons, colored=shortest, what=what,
+                    groups=(0, 0, 0, 1, 1, 1), jackknife=JACKKNIFE_BLOCKS))
     times = np.concatenate([s.time[s.valid] for s in segs])
     seg = np.concatenate([np.full(int(np.count_nonzero(s.valid)), k) for k, s in enumerate(segs)])
     notes = sorted({n for s in segs for n in s.notes})
-    notes.append(f"standard errors: Newey-West over {lag} samples (residuals correlated over {HAC_SECONDS:g} s)")
+    h = min(s.h for s in segs)
+    notes.append(f"standard errors: corrected for coloured residuals (Morelli and Klein 1997), the residuals' "
+                 f"autocorrelation over {f.colored_lag} samples ({f.colored_lag * h:.3g} s), and the delete-a-block "
+                 f"jackknife over {JACKKNIFE_BLOCKS} blocks of {len(times) // JACKKNIFE_BLOCKS} samples: each "
+                 "interval from the wider of the two" + (f" (the jackknife's: {', '.join(f.jackknifed)})"
+                                                         if f.jackknifed else " (the coloured-residual one: all)"))
     return FlightResult(segs, f, f.params, tuple(fix), times, seg, notes, margin)
 
 

@@ -2,9 +2,10 @@
 constraints, standard errors and correlations.
 
 The fitted values ``g(theta)`` (N samples x C components) are compared with the measurements ``y``.
-Components have their own units and noise (N, N.m, m/s2, rad/s2), so each is weighted by the inverse
-of its residual variance, estimated from the fit itself and iterated to a fixed point (feasible
-generalised least squares).  Each pass is a Levenberg-Marquardt (Gauss-Newton with a step control)
+Components have their own units and noise (N, N.m, m/s2, rad/s2), so each sample is weighted by the
+inverse of its variance, estimated from the fit itself and iterated to a fixed point (feasible
+generalised least squares): per component a constant variance, or (``Problem.noise``) the model of
+noise.py chosen per component by BIC, whose variance may grow with the load.  Each pass is a Levenberg-Marquardt (Gauss-Newton with a step control)
 on the weighted residuals; the Jacobian comes from complex-step derivatives of ``g`` (exact to
 round-off: the regressors are written for complex parameters), so an affine dependence, which is
 every parameter's but phi's (regressors.py), converges in one Gauss-Newton step from any start.
@@ -13,9 +14,10 @@ If the unconstrained estimate violates a constraint (Phi not positive definite, 
 minimised again under all the constraints (SLSQP) and the covariance is that of the estimate
 restricted to the active constraints' tangent space: ``C - C A^T (A C A^T)^-1 A C``.
 
-Standard errors: ``(J^T W J)^-1`` for independent residuals; with ``hac_lag = L > 0`` (filtered
-flight data, whose residuals are correlated over the filter's window and beyond), the Newey-West
-sandwich with Bartlett weights over L samples.
+Standard errors: ``(J^T W J)^-1`` for independent residuals; with ``colored = L > 0`` (flight data,
+whose residuals are correlated over the filter's window and beyond) Morelli and Klein's correction for
+coloured residuals (colored.py) with the residuals' autocorrelation over L samples; with ``hc3`` also
+the heteroscedasticity-consistent sandwich (HC3), a check of the noise model that does not depend on it.
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import noise as noise_models
 from .catalog import IdentificationError, scale_of
+from .colored import choose_lag, colored_covariance
 from .constraints import Constraint
 from .rank import check as rank_check
 from .rank import needs as rank_needs
@@ -46,11 +50,15 @@ class Problem:
     y: np.ndarray                       # (N, C) measurements
     components: tuple[str, ...]         # C names
     constraints: list[Constraint] = field(default_factory=list)
-    hac_lag: int = 0
+    colored: int = 0                    # > 0: standard errors for coloured residuals (colored.py), the lag chosen
+                                        # from the residuals (colored.choose_lag), at least this many samples
+    jackknife: int = 0                  # > 1: also the delete-a-block jackknife over this many blocks of samples
     what: str = "the data"
     groups: tuple[int, ...] = ()        # components of one unit (forces, moments): one scale for the start
                                         # weights and the floor (a component that is all zeros, as the
                                         # lateral ones of a longitudinal flight, is not blown up)
+    noise: tuple[str, ...] = ("constant",)   # the noise models each component's is chosen from (noise.KINDS)
+    hc3: bool = False                   # also the HC3 sandwich standard errors (Fit.se_hc3)
 
     def group_rms(self) -> np.ndarray:
         """(C,) rms of the measurements over each component's group."""
@@ -70,7 +78,7 @@ class Fit:
     components: tuple[str, ...]
     fitted: np.ndarray                  # (N, C)
     residuals: np.ndarray               # (N, C)
-    sigma: np.ndarray                   # (C,) residual rms used in the weights
+    sigma: np.ndarray                   # (C,) rms of the standard deviations the weights come from
     dof: int
     cond: float
     t_quantile: float
@@ -80,6 +88,18 @@ class Fit:
     passes: int
     params: dict[str, float]            # every parameter, estimated ones replaced
     held: tuple[str, ...] = ()          # held at a bound by an active constraint: not estimated (se NaN)
+    noise: tuple[noise_models.NoiseModel, ...] = ()   # per component: the noise model of the weights
+    candidates: tuple[tuple[noise_models.NoiseModel, ...], ...] = ()   # per component: every model tried
+    weights: np.ndarray | None = None   # (N, C) 1 / sigma of each value
+    se_iid: np.ndarray | None = None    # the standard errors for independent residuals (se: the coloured ones)
+    se_hc3: np.ndarray | None = None    # the HC3 sandwich's (Problem.hc3)
+    colored_lag: int = 0                # the lag of the coloured-residual correction (0: none)
+    se_colored: np.ndarray | None = None   # the coloured-residual standard errors (Problem.colored)
+    se_jackknife: np.ndarray | None = None  # the block jackknife's (Problem.jackknife)
+    interval_from: str = "independent"  # the standard errors: "independent" or "colored" residuals
+    jackknifed: tuple[str, ...] = ()    # the parameters whose wider jackknife interval is taken (Problem.jackknife)
+    t_each: np.ndarray | None = None    # (p,) the t quantile of each parameter's interval
+    design: np.ndarray | None = None    # (N, C, p) the weighted Jacobian at the estimate (d fitted / d theta / sigma)
 
     @property
     def corr(self) -> np.ndarray:
@@ -132,13 +152,13 @@ def _lstsq(A: np.ndarray, b: np.ndarray, lam: float = 0.0) -> np.ndarray:
 
 
 def _lm(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, maxit: int = 60) -> np.ndarray:
-    """Levenberg-Marquardt on the residuals weighted by ``w`` (C,), in parameters scaled by ``scales``;
+    """Levenberg-Marquardt on the residuals weighted by ``w`` (N, C), in parameters scaled by ``scales``;
     stops when the step is below 1e-12 of the scales or the cost no longer decreases beyond round-off."""
     r = (pr.y - _eval(pr, theta)) * w
     cost = float(np.sum(r * r))
     lam = 0.0
     for _ in range(maxit):
-        A = (jacobian(pr, theta, scales) * w[None, :, None] * scales).reshape(-1, len(theta))
+        A = (jacobian(pr, theta, scales) * w[:, :, None] * scales).reshape(-1, len(theta))
         b = r.ravel()
         while True:
             step = _lstsq(A, b, lam)
@@ -160,11 +180,36 @@ def _lm(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, maxit
     return theta
 
 
-def _sigma(pr: Problem, res: np.ndarray, dof: int) -> np.ndarray:
-    n, c = res.shape
-    ms = np.sum(res * res, axis=0) / n * (n * c / dof)
+def _leverage(A: np.ndarray) -> np.ndarray:
+    """(N, C) the leverage of each value in the weighted fit, A (N, C, p) its weighted Jacobian: the
+    diagonal of A (A^T A)^-1 A^T (unit columns; 0 where singular)."""
+    B = A.reshape(-1, A.shape[-1])
+    d = np.sqrt(np.einsum("ij,ij->j", B, B))
+    U = B / np.where(d > 0.0, d, 1.0)
+    try:
+        Hi = np.linalg.inv(U.T @ U)
+    except np.linalg.LinAlgError:
+        return np.zeros(A.shape[:2])
+    return np.einsum("ij,ij->i", U @ Hi, U).reshape(A.shape[:2])
+
+
+def _weights(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray
+             ) -> tuple[np.ndarray, list[noise_models.NoiseModel], list[list[noise_models.NoiseModel]]]:
+    """(N, C) 1 / sigma from the residuals at ``theta`` (noise.py: each component's model of least BIC
+    among ``pr.noise``, its squared residuals over 1 - leverage in the fit weighted by ``w``), sigma
+    floored at SIGMA_FLOOR of the group's rms; the chosen models; every model tried."""
+    g = _eval(pr, theta)
+    res = pr.y - g
+    lev = _leverage(jacobian(pr, theta, scales) * w[:, :, None] * scales)
     floor = SIGMA_FLOOR * pr.group_rms() + 1e-300
-    return np.maximum(np.sqrt(ms), floor)
+    out = np.empty_like(res)
+    chosen, tried = [], []
+    for k in range(res.shape[1]):
+        best, models = noise_models.choose(res[:, k], g[:, k], lev[:, k], pr.noise)
+        out[:, k] = 1.0 / np.maximum(best.sigma(g[:, k]), floor[k])
+        chosen.append(best)
+        tried.append(models)
+    return out, chosen, tried
 
 
 def _eq_gn(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, active: list[Constraint],
@@ -187,7 +232,7 @@ def _eq_gn_step(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarra
     """One step of ``_eq_gn``: (theta, mu, converged)."""
     p, m = len(theta), len(active)
     r = ((pr.y - _eval(pr, theta)) * w).ravel()
-    J = (jacobian(pr, theta, scales) * w[None, :, None] * scales).reshape(-1, p)
+    J = (jacobian(pr, theta, scales) * w[:, :, None] * scales).reshape(-1, p)
     A = np.array([_cgrad(pr, c, theta, scales) * scales for c in active]).reshape(m, p)
     h = np.array([float(np.real(c.fun(_full(pr, theta)))) - c.margin for c in active])
     d = np.sqrt(np.einsum("ij,ij->j", J, J))
@@ -247,26 +292,46 @@ def _cgrad(pr: Problem, c: Constraint, theta: np.ndarray, scales: np.ndarray) ->
     return g
 
 
-def _covariance(pr: Problem, J: np.ndarray, res_w: np.ndarray) -> np.ndarray:
-    """J: (N, C, p) weighted Jacobian; res_w: (N, C) weighted residuals.  Computed with unit columns
-    (the parameters' units and the components' weights differ by many orders of magnitude)."""
-    A = J.reshape(-1, J.shape[-1])
-    d = np.sqrt(np.einsum("ij,ij->j", A, A))
+def _information_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H^-1 of the unit-column weighted Jacobian, its column norms d): the covariance for independent
+    residuals is H^-1 / (d d^T).  Unit columns: the parameters' units and the weights differ by many
+    orders of magnitude."""
+    B = A.reshape(-1, A.shape[-1])
+    d = np.sqrt(np.einsum("ij,ij->j", B, B))
     d = np.where(d > 0.0, d, 1.0)
-    An = A / d
+    U = B / d
     try:
-        Hi = np.linalg.inv(An.T @ An)
+        return np.linalg.inv(U.T @ U), d
     except np.linalg.LinAlgError:       # singular: no variance (refused by _check_singular, naming them)
-        return np.full((A.shape[1], A.shape[1]), np.nan)
-    if pr.hac_lag > 0:
-        g = np.einsum("ncp,nc->np", J / d, res_w)       # score per sample
-        S = g.T @ g
-        for lag in range(1, pr.hac_lag + 1):
-            wl = 1.0 - lag / (pr.hac_lag + 1.0)
-            G = np.einsum("ij,ik->jk", g[lag:], g[:-lag])   # (a strided matmul is 30 x slower here)
-            S += wl * (G + G.T)
-        Hi = Hi @ S @ Hi
-    return Hi / np.outer(d, d)
+        return np.full((B.shape[1], B.shape[1]), np.nan), d
+
+
+def _hc3(A: np.ndarray, res_w: np.ndarray, Hi: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The HC3 sandwich H^-1 (sum_k a_k a_k^T u_k^2 / (1 - h_k)^2) H^-1 over every value k (a_k its
+    weighted Jacobian row, u_k its weighted residual, h_k its leverage): right whatever the size of
+    each value's noise (MacKinnon and White 1985)."""
+    U = A.reshape(-1, A.shape[-1]) / d
+    h = np.einsum("ij,ij->i", U @ Hi, U)
+    e = res_w.ravel() / (1.0 - np.clip(h, 0.0, 0.99))
+    G = U * e[:, None]
+    return Hi @ (G.T @ G) @ Hi / np.outer(d, d)
+
+
+def _jackknife(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, blocks: int) -> np.ndarray:
+    """The delete-a-block jackknife covariance (K - 1) / K sum_k (theta_(k) - mean)(theta_(k) - mean)^T,
+    theta_(k) the estimate without the k-th of K consecutive blocks of samples (Levenberg-Marquardt from
+    the estimate, the weights kept): right whatever the size and the correlation of the errors within a
+    block, and it sees every error whose effect on the estimate changes over the data (Kunsch 1989)."""
+    n = pr.y.shape[0]
+    est = []
+    for b in np.array_split(np.arange(n), blocks):
+        wk = w.copy()
+        wk[b] = 0.0
+        with np.errstate(all="ignore"):
+            est.append(_lm(pr, theta.copy(), wk, scales))
+    e = np.array(est)
+    dev = e - e.mean(axis=0)
+    return (blocks - 1.0) / blocks * dev.T @ dev
 
 
 def _names(names: list[str]) -> tuple[str, str, str]:
@@ -317,15 +382,17 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     dof = n * c - len(names)
     if dof <= 0:
         raise IdentificationError(f"{pr.what}: {n * c} measured values cannot determine {len(names)} parameters")
-    w = w0 = 1.0 / np.maximum(pr.group_rms(), 1e-300)     # the rank checks use these (structural) weights
+    w0 = 1.0 / np.maximum(pr.group_rms(), 1e-300)     # the rank checks use these (structural) weights
     rank_check(jacobian(pr, theta0, scales) * w0[None, :, None] * scales, names, pr.what)
+    w = np.broadcast_to(w0, pr.y.shape).copy()
     theta = theta0.copy()
     passes = 0
+    models: list[noise_models.NoiseModel] = []
+    tried: list[list[noise_models.NoiseModel]] = []
     for passes in range(1, max_passes + 1):
         before = theta
         theta = _lm(pr, theta, w, scales)
-        sigma = _sigma(pr, pr.y - _eval(pr, theta), dof)
-        w_new = 1.0 / sigma
+        w_new, models, tried = _weights(pr, theta, w, scales)
         # the weights settled, or (noise-free data: rms at round-off) the estimate no longer moves
         still = passes > 1 and np.max(np.abs(theta - before) / scales) < 1e-12
         done = np.max(np.abs(w_new / w - 1.0)) < 1e-4 or still
@@ -338,30 +405,64 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     if violated:
         theta = _constrained(pr, theta, w, scales)
         _check_far(pr, theta, scales, "constrained least-squares")
-        w = 1.0 / _sigma(pr, pr.y - _eval(pr, theta), dof)
+        w, models, tried = _weights(pr, theta, w, scales)
     fitted = _eval(pr, theta)
     res = pr.y - fitted
-    sigma = 1.0 / w
+    sig = 1.0 / w
+    sigma = np.sqrt(np.mean(sig * sig, axis=0))
     J0 = jacobian(pr, theta, scales)
     cond = rank_check(J0 * w0[None, :, None] * scales, names, pr.what)
-    J = J0 * w[None, :, None]
-    cov = _covariance(pr, J, res * w)
-    free_var = np.diag(cov).copy()
+    J = J0 * w[:, :, None]
+    Hi, d = _information_inverse(J)
+    cov_iid = Hi / np.outer(d, d)
+    free_var = np.diag(cov_iid).copy()
     _check_singular(pr, free_var)
+    lag = choose_lag(res * w, pr.colored) if pr.colored > 0 else 0
+    cov_col = colored_covariance(J, res * w, Hi, d, lag) if lag > 0 else None
+    cov_hc3 = _hc3(J, res * w, Hi, d) if pr.hc3 else None
     active = [k for k in pr.constraints if float(np.real(k.fun(_full(pr, theta)))) - k.margin
               <= 1e-7 * max(abs(k.margin), 1e-12)] if violated else []
-    if active:
-        A = np.array([_cgrad(pr, k, theta, scales) for k in active])
-        M = A @ cov @ A.T
-        cov = cov - cov @ A.T @ np.linalg.pinv(M) @ A @ cov
-    cov = 0.5 * (cov + cov.T)
-    held = _held(pr, np.diag(cov), free_var)
-    se = np.sqrt(np.where([n in held for n in names], np.nan, np.diag(cov)))
+    A = np.array([_cgrad(pr, k, theta, scales) for k in active]) if active else None
+
+    def along(C: np.ndarray) -> np.ndarray:
+        """C restricted to the active constraints' tangent space (symmetrised)."""
+        if A is not None:
+            M = A @ C @ A.T
+            C = C - C @ A.T @ np.linalg.pinv(M) @ A @ C
+        return 0.5 * (C + C.T)
+
+    cov_iid = along(cov_iid)
+    held = _held(pr, np.diag(cov_iid), free_var)
+    mask = np.array([n in held for n in names])
+
+    def std(C: np.ndarray | None) -> np.ndarray | None:
+        return None if C is None else np.sqrt(np.where(mask, np.nan, np.clip(np.diag(C), 0.0, None)))
+
+    cov, source = cov_iid, "independent"
+    if cov_col is not None:
+        cov_col = along(cov_col)
+        cov, source = cov_col, "colored"
     from scipy.special import stdtrit   # Student's t quantile (scipy.stats takes seconds to import)
 
     tq = float(stdtrit(dof, 0.5 + CONFIDENCE / 2.0))
-    ci = np.stack([theta - tq * se, theta + tq * se], axis=1)
+    tq_each = np.full(len(names), tq)
+    cov_jk = along(_jackknife(pr, theta, w, scales, pr.jackknife)) if pr.jackknife > 1 else None
+    jackknifed: tuple[str, ...] = ()
+    if cov_jk is not None:
+        # a parameter whose jackknife interval (K - 1 degrees of freedom) is the wider takes it: the
+        # covariance is scaled per parameter to the jackknife's variance (its correlations kept)
+        t_jk = float(stdtrit(pr.jackknife - 1, 0.5 + CONFIDENCE / 2.0))
+        v_jk, v = np.clip(np.diag(cov_jk), 0.0, None), np.clip(np.diag(cov), 1e-300, None)
+        wider = (t_jk * t_jk * v_jk > tq * tq * v) & ~mask
+        sc = np.where(wider, np.sqrt(v_jk / v), 1.0)
+        cov = cov * np.outer(sc, sc)
+        tq_each = np.where(wider, t_jk, tq)
+        jackknifed = tuple(n for n, x in zip(names, wider) if x)
+    se = std(cov)
+    ci = np.stack([theta - tq_each * se, theta + tq_each * se], axis=1)
     full = {k: float(v) for k, v in pr.params.items()}
     full.update({k: float(v) for k, v in zip(names, theta)})
     return Fit(names, theta0, theta, se, cov, ci, pr.components, fitted, res, sigma, dof, cond, tq, unconstrained,
-               violated, [k.name for k in active], passes, full, tuple(held))
+               violated, [k.name for k in active], passes, full, tuple(held), tuple(models),
+               tuple(tuple(t) for t in tried), w, std(cov_iid), std(along(cov_hc3)) if cov_hc3 is not None else None,
+               lag, J, std(cov_col), std(cov_jk), source, jackknifed, tq_each)

@@ -21,6 +21,7 @@ from . import catalog
 from .campaign import WRENCH, Campaign
 from .constraints import DEFAULT_MARGIN, bound_constraints, phi_constraints, relevant
 from .lsq import Fit, Problem, fit
+from .noise import KINDS
 from .regressors import coefficients, regressors
 
 NOT_STATIC = {
@@ -45,9 +46,13 @@ class TunnelResult:
 
 
 def identify(camp: Campaign, params: Mapping[str, float], fix: list[str] | None = None,
-             margin: float = DEFAULT_MARGIN) -> TunnelResult:
+             margin: float = DEFAULT_MARGIN, noise: tuple[str, ...] | list[str] | None = None) -> TunnelResult:
     """Fit the campaign; ``params`` are the given values (starting point of the estimated ones, the
-    kept values of the others)."""
+    kept values of the others); ``noise``: the noise models each channel's is chosen from (noise.py;
+    default all three, by BIC)."""
+    bad = [k for k in (noise or ()) if k not in KINDS]
+    if bad or (noise is not None and not noise):
+        raise catalog.IdentificationError(f"noise model {bad[0] if bad else '(none)'!r}: one of {', '.join(KINDS)}")
     fix = list(fix or [])
     names = catalog.free_set(catalog.WINDTUNNEL, (), fix, [])
     if not margin > 0.0:
@@ -59,8 +64,8 @@ def identify(camp: Campaign, params: Mapping[str, float], fix: list[str] | None 
         return reg.wrench(coefficients(p), phi)
 
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
-    pr = Problem(names, dict(params), model, camp.wrench, WRENCH, cons, 0, f"the campaign {camp.source}",
-                 (0, 0, 0, 1, 1, 1))
+    pr = Problem(names, dict(params), model, camp.wrench, WRENCH, cons, what=f"the campaign {camp.source}",
+                 groups=(0, 0, 0, 1, 1, 1), noise=tuple(noise) if noise else KINDS, hc3=True)
     f = fit(pr)
     return TunnelResult(camp, f, f.params, tuple(fix), margin, _notes(camp, f.params))
 
