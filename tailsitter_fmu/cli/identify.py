@@ -40,6 +40,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         "docs/identification.md). " + __doc__.split("\n\n")[1])
     wt.add_argument("data", metavar="DATA.csv", help="the campaign: one row per measurement")
     _common(wt)
+    wt.add_argument("--noise", choices=("mixed", "constant", "proportional"), default=None,
+                    help="the noise model of each channel's weights: sigma^2 = a^2 + (b load)^2 fitted with the "
+                    "parameters (mixed, the default), b = 0 (constant) or a = 0 (proportional)")
     fl = sub.add_parser("flight", help="also the damping phi_mw_* and the inertias, from flight logs",
                         description="An equation-error fit of the specific force and the angular acceleration. "
                         "LOG: a result CSV of this project (or any CSV with its column names), an ArduPilot "
@@ -94,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
         if args.source_kind == "windtunnel":
             from ..identify import campaign, windtunnel as mod
 
-            res = mod.identify(campaign.read(args.data), params, fix=args.fix, margin=margin)
+            res = mod.identify(campaign.read(args.data), params, fix=args.fix, margin=margin,
+                               noise=(args.noise,) if args.noise else None)
             header = [f"identified by: tailsitter-fmu identify windtunnel {args.data}", f"given values: {src}"]
         else:
             from ..identify import flight as mod
@@ -122,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
     with atomic_open(report_path, "w", encoding="utf-8", newline="\n") as f:
         f.write(text)
     write_parameters(out, parameter_text(res.fit, res.params, extra, with_report))
-    print("\n".join(text.splitlines()[:len(res.fit.names) + 8]))
+    lines = text.splitlines()
+    end = next((i for i, line in enumerate(lines) if line.startswith("Correlation of the estimates")), len(lines))
+    print("\n".join(lines[:end]).rstrip())
     if res.fit.held:
         notes.append(", ".join(res.fit.held) + " held at their bounds by the constraints, not estimated (the report "
                      "says which and where the data alone put them): add data, or --fix them")

@@ -186,7 +186,7 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     if n < 20:
         raise IdentificationError(f"{source}: {n} samples are too few for a flight fit")
     optional = (("vel_n", "vel_e", "vel_d", "u", "v", "w", "accel_x", "accel_y", "accel_z") + WIND
-                + ("airspeed", "ground_force", "phase") + tuple(f"{a}_act" for a in ACTUATORS))
+                + ("airspeed", "ground_force", "phase", "log_gap") + tuple(f"{a}_act" for a in ACTUATORS))
     used = REQUIRED + tuple(c for c in optional if c in cols)
     for name in used:
         x = _col(cols, name)
@@ -270,6 +270,13 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
         if np.any(near & valid):
             notes.append(f"{int(np.count_nonzero(near & valid))} samples {how} left out")
         valid &= ~near
+    if "log_gap" in cols:
+        gap = _col(cols, "log_gap") > 0.0
+        near = np.convolve(gap.astype(float), np.ones(window), mode="same") > 0.0
+        if np.any(near & valid):
+            notes.append(f"{int(np.count_nonzero(near & valid))} samples in or near gaps of the log (messages the "
+                         "autopilot dropped) left out")
+        valid &= ~near
     if np.count_nonzero(valid) < 20:
         raise IdentificationError(f"{source}: only {int(np.count_nonzero(valid))} samples in the air within the "
                                   "time range: nothing to fit")
@@ -308,6 +315,25 @@ def _log_mixer(log: Path, mixer: object) -> object:
 
 
 SLOW_ACTUATOR_LOG_HZ = 50.0   # a log with its actuator outputs slower than this gets a note in the report
+LOOP_SHARE = 0.9              # reconstructed at the loop rate over this share of the log: no warning
+
+
+def actuator_notes(info) -> tuple[str, ...]:  # info: logs.LogInfo
+    """What the report says about how a log's actuator outputs were known between their samples."""
+    if not info.actuator_hz < SLOW_ACTUATOR_LOG_HZ:
+        return ()
+    rec, lin = info.actuator_check_us
+    done = (f"between its samples reconstructed at the loop rate ({info.loop_hz:.3g} Hz) from the rate controllers' "
+            f"outputs ({', '.join(info.actuator_sources)}) over {100 * info.actuator_loop_share:.0f} % of the log "
+            f"(logs/servo_rate.py: each sample predicted from its neighbours to {rec:.3g} us rms, {lin:.3g} us by "
+            "linear interpolation)") if info.actuator_loop_share > 0.0 else "interpolated linearly between its samples"
+    if info.actuator_loop_share >= LOOP_SHARE:
+        return (f"the log holds the servo outputs at {info.actuator_hz:.3g} Hz (RCOU), {done}",)
+    return (f"the log holds the servo outputs at {info.actuator_hz:.3g} Hz only (RCOU), {done}: elsewhere they are "
+            "interpolated, an error the coloured-residual intervals do not contain and the jackknife's only in part, "
+            "so that the estimates the actuators' fast motions determine (the roll axis: Jxx, phi_mw_p, km; the "
+            "lift's split Cla, xi_f) can be off by more than their intervals. Log the rate controllers' outputs at "
+            "the loop rate (LOG_BITMASK bit 20: docs/logs.md)",)
 
 
 def read_flight(path: str | Path, mixer: object = None, rate: float | None = None) -> FlightColumns:
@@ -343,13 +369,7 @@ def read_flight(path: str | Path, mixer: object = None, rate: float | None = Non
         out = resample(cols, rate, delays, source=str(p))
         if not delays:
             out.notes += ("the log names no low-pass filter of its IMU columns: they are taken as undelayed",)
-        if info.actuator_hz < SLOW_ACTUATOR_LOG_HZ:
-            out.notes += (f"the log holds the actuator outputs at {info.actuator_hz:.3g} Hz only: between its samples "
-                          "they are interpolated, an error the intervals (the noise's only) do not contain, so that "
-                          "every estimate can be several of its standard errors off. ArduPilot SITL's 25 Hz RCOU "
-                          "gave the drag, side force, thrust and xi_m to a few %, Jyy, Jzz and phi_mw_r within "
-                          "10 %, the roll axis (Jxx, phi_mw_p, km, xi_f) and Cla 10-27 % off, phi_mw_q undetermined "
-                          "(docs/identification.md)",)
+        out.notes += actuator_notes(info)
         return out
     raise IdentificationError(f"flight log {str(p)!r}: unknown kind {suffix or '(no suffix)'!r} (a .csv result, "
                               "an ArduPilot .bin or a PX4 .ulg)")

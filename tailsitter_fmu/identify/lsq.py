@@ -57,7 +57,8 @@ class Problem:
     groups: tuple[int, ...] = ()        # components of one unit (forces, moments): one scale for the start
                                         # weights and the floor (a component that is all zeros, as the
                                         # lateral ones of a longitudinal flight, is not blown up)
-    noise: tuple[str, ...] = ("constant",)   # the noise models each component's is chosen from (noise.KINDS)
+    noise: tuple[str, ...] = ("constant",)   # the noise models the weights' is chosen from (least BIC; noise.KINDS)
+    noise_report: tuple[str, ...] = ()  # also fitted, to say which the data support (Fit.candidates)
     hc3: bool = False                   # also the HC3 sandwich standard errors (Fit.se_hc3)
 
     def group_rms(self) -> np.ndarray:
@@ -89,7 +90,7 @@ class Fit:
     params: dict[str, float]            # every parameter, estimated ones replaced
     held: tuple[str, ...] = ()          # held at a bound by an active constraint: not estimated (se NaN)
     noise: tuple[noise_models.NoiseModel, ...] = ()   # per component: the noise model of the weights
-    candidates: tuple[tuple[noise_models.NoiseModel, ...], ...] = ()   # per component: every model tried
+    candidates: tuple[tuple[noise_models.NoiseModel, ...], ...] = ()   # per component: every model fitted
     weights: np.ndarray | None = None   # (N, C) 1 / sigma of each value
     se_iid: np.ndarray | None = None    # the standard errors for independent residuals (se: the coloured ones)
     se_hc3: np.ndarray | None = None    # the HC3 sandwich's (Problem.hc3)
@@ -204,11 +205,12 @@ def _weights(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray
     floor = SIGMA_FLOOR * pr.group_rms() + 1e-300
     out = np.empty_like(res)
     chosen, tried = [], []
+    extra = tuple(k for k in pr.noise_report if k not in pr.noise)
     for k in range(res.shape[1]):
         best, models = noise_models.choose(res[:, k], g[:, k], lev[:, k], pr.noise)
         out[:, k] = 1.0 / np.maximum(best.sigma(g[:, k]), floor[k])
         chosen.append(best)
-        tried.append(models)
+        tried.append(models + [noise_models.fit_kind(x, res[:, k], g[:, k], lev[:, k]) for x in extra])
     return out, chosen, tried
 
 
@@ -317,21 +319,30 @@ def _hc3(A: np.ndarray, res_w: np.ndarray, Hi: np.ndarray, d: np.ndarray) -> np.
     return Hi @ (G.T @ G) @ Hi / np.outer(d, d)
 
 
-def _jackknife(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarray, blocks: int) -> np.ndarray:
+def _jackknife(J: np.ndarray, res_w: np.ndarray, blocks: int) -> np.ndarray:
     """The delete-a-block jackknife covariance (K - 1) / K sum_k (theta_(k) - mean)(theta_(k) - mean)^T,
-    theta_(k) the estimate without the k-th of K consecutive blocks of samples (Levenberg-Marquardt from
-    the estimate, the weights kept): right whatever the size and the correlation of the errors within a
-    block, and it sees every error whose effect on the estimate changes over the data (Kunsch 1989)."""
-    n = pr.y.shape[0]
-    est = []
+    theta_(k) the estimate without the k-th of K consecutive blocks of samples: right whatever the size
+    and the correlation of the errors within a block, and it sees every error whose effect on the estimate
+    changes over the data (Kunsch 1989).  Each theta_(k) is the Gauss-Newton step from the estimate on the
+    data without block k, ``(H - H_k)^-1 (-g_k)`` (H_k, g_k the block's information and score; the weights
+    kept): the one-step jackknife, exact for a model affine in the parameters."""
+    n, c, p = J.shape
+    B = J
+    d = np.sqrt(np.einsum("ncp,ncp->p", B, B))
+    d = np.where(d > 0.0, d, 1.0)
+    U = B / d
+    H = np.einsum("ncp,ncq->pq", U, U)
+    steps = []
     for b in np.array_split(np.arange(n), blocks):
-        wk = w.copy()
-        wk[b] = 0.0
-        with np.errstate(all="ignore"):
-            est.append(_lm(pr, theta.copy(), wk, scales))
-    e = np.array(est)
-    dev = e - e.mean(axis=0)
-    return (blocks - 1.0) / blocks * dev.T @ dev
+        Hk = np.einsum("ncp,ncq->pq", U[b], U[b])
+        gk = np.einsum("ncp,nc->p", U[b], res_w[b])
+        try:
+            steps.append(np.linalg.solve(H - Hk, -gk) / d)
+        except np.linalg.LinAlgError:
+            steps.append(np.full(p, np.nan))
+    e = np.array(steps)
+    dev = e - np.nanmean(e, axis=0)
+    return (blocks - 1.0) / blocks * np.nan_to_num(dev).T @ np.nan_to_num(dev)
 
 
 def _names(names: list[str]) -> tuple[str, str, str]:
@@ -446,7 +457,7 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
 
     tq = float(stdtrit(dof, 0.5 + CONFIDENCE / 2.0))
     tq_each = np.full(len(names), tq)
-    cov_jk = along(_jackknife(pr, theta, w, scales, pr.jackknife)) if pr.jackknife > 1 else None
+    cov_jk = along(_jackknife(J, res * w, pr.jackknife)) if pr.jackknife > 1 else None
     jackknifed: tuple[str, ...] = ()
     if cov_jk is not None:
         # a parameter whose jackknife interval (K - 1 degrees of freedom) is the wider takes it: the
@@ -463,6 +474,7 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     full = {k: float(v) for k, v in pr.params.items()}
     full.update({k: float(v) for k, v in zip(names, theta)})
     return Fit(names, theta0, theta, se, cov, ci, pr.components, fitted, res, sigma, dof, cond, tq, unconstrained,
-               violated, [k.name for k in active], passes, full, tuple(held), tuple(models),
-               tuple(tuple(t) for t in tried), w, std(cov_iid), std(along(cov_hc3)) if cov_hc3 is not None else None,
-               lag, J, std(cov_col), std(cov_jk), source, jackknifed, tq_each)
+               violated, [k.name for k in active], passes, full, held=tuple(held), noise=tuple(models),
+               candidates=tuple(tuple(t) for t in tried), weights=w, se_iid=std(cov_iid),
+               se_hc3=std(along(cov_hc3)) if cov_hc3 is not None else None, colored_lag=lag, se_colored=std(cov_col),
+               se_jackknife=std(cov_jk), interval_from=source, jackknifed=jackknifed, t_each=tq_each, design=J)

@@ -145,7 +145,12 @@ def choose(r: np.ndarray, mu: np.ndarray, leverage: np.ndarray | None = None,
            kinds: tuple[str, ...] = KINDS) -> tuple[NoiseModel, list[NoiseModel]]:
     """(the model of least BIC among ``kinds``, every fitted one)."""
     models = [fit_kind(k, r, mu, leverage) for k in kinds]
-    return min(models, key=lambda m: m.bic), models
+    return best(models), models
+
+
+def best(models: list[NoiseModel] | tuple[NoiseModel, ...]) -> NoiseModel:
+    """The model of least BIC (the simpler one of a tie)."""
+    return min(models, key=lambda m: (m.bic, m.k))
 
 
 def describe(m: NoiseModel, unit: str) -> str:

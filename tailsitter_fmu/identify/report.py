@@ -10,19 +10,40 @@ import numpy as np
 
 from ..variables import VEHICLE_PARAMETERS
 from . import catalog
+from . import noise as noise_models
 from .constraints import phi_min_eigenvalue
 from .lsq import CONFIDENCE, Fit
+
+DETERMINED = 0.10   # a 95 % interval within this share of the estimate either side: "determined"
+WIDE = 0.50         # within this: "wide"; beyond it: "not determined by these data"
+HC3_FLAG = 1.25     # the sandwich's standard error this many times the noise model's (or 1 / it): flagged
 
 UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m", "M_z": "N.m", "accel_x": "m/s2",
          "accel_y": "m/s2", "accel_z": "m/s2", "angacc_x": "rad/s2", "angacc_y": "rad/s2", "angacc_z": "rad/s2"}
 
 
+def precision(fit: Fit, k: int) -> str:
+    """'determined', 'wide' or 'not determined' (DETERMINED, WIDE) for parameter k, or 'held'."""
+    n = fit.names[k]
+    if n in fit.held:
+        return "held"
+    e = abs(fit.estimate[k])
+    half = 0.5 * (fit.ci[k, 1] - fit.ci[k, 0])
+    if not (e > 0.0 and np.isfinite(half)):
+        return "not determined"
+    return "determined" if half <= DETERMINED * e else "wide" if half <= WIDE * e else "not determined"
+
+
 def estimates(fit: Fit) -> list[str]:
     pct = int(round(100 * CONFIDENCE))
-    out = [f"Estimates ({pct} % confidence intervals: +-{fit.t_quantile:.4g} standard errors, Student's t with "
-           f"{fit.dof} degrees of freedom):",
+    t = fit.t_each if fit.t_each is not None else np.full(len(fit.names), fit.t_quantile)
+    how = (f"+-{fit.t_quantile:.4g} standard errors, Student's t with {fit.dof} degrees of freedom"
+           if np.allclose(t, fit.t_quantile) else
+           f"+-{fit.t_quantile:.4g} standard errors, or +-{float(np.max(t)):.4g} for the jackknife's (its blocks - 1 "
+           "degrees of freedom)")
+    out = [f"Estimates ({pct} % confidence intervals: {how}):",
            f"  {'parameter':<10} {'given':>13} {'estimate':>13} {'std. error':>11} {'rel.':>8}  "
-           f"{f'{pct} % interval':<40} unit"]
+           f"{f'{pct} % interval':<40} {'unit':<8} precision"]
     for k, n in enumerate(fit.names):
         e, s = fit.estimate[k], fit.se[k]
         if n in fit.held:
@@ -33,7 +54,58 @@ def estimates(fit: Fit) -> list[str]:
         # enough digits that the interval's ends differ (two beyond the standard error's)
         digits = min(12, max(4, int(math.ceil(math.log10(max(abs(e), 1e-300) / s))) + 2)) if s > 0.0 else 12
         interval = f"[{fit.ci[k, 0]:.{digits}g}, {fit.ci[k, 1]:.{digits}g}]"
-        out.append(f"  {n:<10} {fit.given[k]:13.6g} {e:13.7g} {s:11.3g} {rel}  {interval:<40} {catalog.unit(n)}")
+        half = 0.5 * (fit.ci[k, 1] - fit.ci[k, 0]) / abs(e) if e != 0.0 else math.inf
+        tag = {"determined": "", "wide": f"WIDE: +-{100 * half:.2g} %",
+               "not determined": f"NOT DETERMINED: +-{100 * half:.2g} %"}[precision(fit, k)]
+        out.append(f"  {n:<10} {fit.given[k]:13.6g} {e:13.7g} {s:11.3g} {rel}  {interval:<40} {catalog.unit(n):<8} "
+                   f"{tag}".rstrip())
+    groups: dict[str, list[str]] = {}
+    for k, n in enumerate(fit.names):
+        groups.setdefault(precision(fit, k), []).append(n)
+    d, w = int(round(100 * DETERMINED)), int(round(100 * WIDE))
+    out.append(f"Determined (the {pct} % interval within +-{d} % of the estimate): "
+               + (", ".join(groups.get("determined", [])) or "none"))
+    if groups.get("wide"):
+        out.append(f"Wide (+-{d} to {w} %: the data determine them only roughly): " + ", ".join(groups["wide"]))
+    if groups.get("not determined"):
+        out.append(f"Not determined by these data (wider than +-{w} %; keep a value measured otherwise with --fix "
+                   "NAME, or add data that excite them): " + ", ".join(groups["not determined"]))
+    return out
+
+
+def noise(fit: Fit) -> list[str]:
+    """The noise model of each component (noise.py): the fit's, and the one BIC prefers."""
+    if not fit.candidates or all(len(c) < 2 for c in fit.candidates):
+        return []
+    out = ["Noise of each component as the residuals show it (maximum likelihood, sigma^2 = a^2 + (b load)^2; the "
+           "weights use it; BIC = -2 log L + k ln n among constant, load-proportional and mixed):"]
+    for c, m, cands in zip(fit.components, fit.noise, fit.candidates):
+        unit = UNITS.get(c, "")
+        pref = noise_models.best(cands)
+        def part(x: float, se: float, scale: float, u: str) -> str:
+            return f"{scale * x:.3g} +- {scale * se:.2g}{u}" if x > 0.0 and np.isfinite(se) else f"0{u} (at its bound)"
+
+        sd = (f"the weights' fit: a = {part(m.a, m.se_a, 1.0, ' ' + unit)}, b = {part(m.b, m.se_b, 100.0, ' %')}"
+              if m.kind == "mixed" else "")
+        out.append(f"  {c:<10} noise model found: {noise_models.describe(pref, unit)}" + (f"  [{sd}]" if sd else ""))
+    return out
+
+
+def hc3_check(fit: Fit) -> list[str]:
+    """The sandwich (HC3) standard errors against the noise model's."""
+    if fit.se_hc3 is None:
+        return []
+    r = fit.se_hc3 / fit.se
+    ok = np.isfinite(r)
+    if not ok.any():
+        return []
+    out = [f"Sandwich check (HC3: right whatever the size of each value's noise): its standard errors are "
+           f"{np.min(r[ok]):.3g} to {np.max(r[ok]):.3g} times the noise model's."]
+    off = [(n, x) for n, x in zip(fit.names, r) if np.isfinite(x) and not 1.0 / HC3_FLAG <= x <= HC3_FLAG]
+    if off:
+        out.append("  CHECK: " + ", ".join(f"{n} ({x:.2f} x)" for n, x in off) + ": the noise model does not describe "
+                   "the residuals these parameters depend on (an outlier, a noise of another form, a model error); "
+                   "their HC3 intervals are the safer ones")
     return out
 
 
@@ -52,7 +124,7 @@ def correlation(fit: Fit) -> list[str]:
 
 
 def residuals(fit: Fit) -> list[str]:
-    out = ["Residuals per component (measured - fitted; the weights are 1 / rms^2):",
+    out = ["Residuals per component (measured - fitted; each value weighted by 1 / its noise's variance):",
            f"  {'component':<10} {'rms residual':>13} {'rms measured':>13} {'max |residual|':>15} {'R^2':>12}"]
     for k, c in enumerate(fit.components):
         r = fit.residuals[:, k]
@@ -119,7 +191,8 @@ def kept(fit: Fit, params: Mapping[str, float], reasons: Mapping[str, str], fixe
 
 
 def common(fit: Fit, params: Mapping[str, float], margin: float) -> list[str]:
-    return (estimates(fit) + [""] + correlation(fit) + [""] + residuals(fit) + [""]
+    extra = noise(fit) + hc3_check(fit)
+    return (estimates(fit) + [""] + correlation(fit) + [""] + residuals(fit) + [""] + (extra + [""] if extra else [])
             + phi_definiteness(fit, params, margin)
             + [f"Condition number of the design (unit columns): {fit.cond:.4g}; weight passes: {fit.passes}"])
 

@@ -19,6 +19,9 @@ column on ``t0 + k / rate``:
 
 No extrapolation: the grid starts at the first sample and ends where every column, delayed or not,
 still has samples.  The grid's rate is stated (``rate``), by default the median rate of the samples.
+A gap in the samples longer than GAP_STEPS median steps (messages an autopilot dropped when its log
+could not keep up) is not interpolated over: the column ``log_gap`` is 1 on the grid points inside it
+(and within the delays of its ends), and the flight fit leaves them out (flight_data.py).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ QUATERNION = ("quat_w", "quat_x", "quat_y", "quat_z")
 EULER = ("roll", "pitch", "yaw")
 DISCRETE = ("phase", "mode", "armed", "ap_mode", "ap_mission_seq")
 EVEN_TOLERANCE = 1e-6          # relative spread of the steps that still counts as evenly spaced
+GAP_STEPS = 3.0                # a step this many times the median one is a gap in the log
 
 
 class FlightColumns(dict):
@@ -106,9 +110,19 @@ def resample(cols: Mapping[str, np.ndarray], rate: float | None = None, delays: 
         else:
             out[name] = np.interp(grid + delays.get(name, 0.0), t, x)
     dt = np.diff(t)
+    gaps = np.flatnonzero(dt > GAP_STEPS * np.median(dt))
+    if gaps.size:
+        late = max(delays.values(), default=0.0)
+        gap = np.zeros(n, dtype=bool)
+        for i in gaps:
+            gap |= (grid > t[i] - late) & (grid < t[i + 1])
+        out["log_gap"] = gap.astype(float)
     held = ", ".join(c for c in DISCRETE if c in out) or "no discrete column"
     notes = [f"resampled from {t.size} samples (steps {dt.min() * 1e3:.4g} to {dt.max() * 1e3:.4g} ms) onto {n} "
              f"at {rate:.6g} Hz: linear, the quaternion renormalised, {held} held"]
+    if gaps.size:
+        notes.append(f"{gaps.size} gaps in the samples (longer than {GAP_STEPS:g} steps; {dt[gaps].sum():.3g} s in "
+                     "all): marked log_gap, not fitted")
     by_delay: dict[float, list[str]] = {}
     for k, v in delays.items():
         if v > 0.0:

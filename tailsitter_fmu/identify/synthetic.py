@@ -76,6 +76,16 @@ def noisy(wrench: np.ndarray, sigma_force: float, sigma_moment: float, seed: int
     return wrench + rng.standard_normal(wrench.shape) * s
 
 
+def noisy_load(wrench: np.ndarray, floor: np.ndarray | float, share: float, seed: int) -> np.ndarray:
+    """``wrench`` plus independent Gaussian noise whose variance grows with the load, as a strain-gauge
+    balance's: sigma^2 = floor^2 + (share |load|)^2 per value (``floor`` (6,) or a scalar, in N and N.m;
+    ``share`` a fraction of the load); share 0 is constant noise, floor 0 load-proportional noise."""
+    rng = np.random.default_rng(seed)
+    a = np.broadcast_to(np.asarray(floor, dtype=float), (wrench.shape[1],))
+    sd = np.sqrt(a[None, :] ** 2 + (share * np.abs(wrench)) ** 2)
+    return wrench + rng.standard_normal(wrench.shape) * sd
+
+
 def write_example(path: str | Path, fmu: str | Path | Unpacked, params: Mapping[str, float], seed: int = 20,
                   sigma_force: float = 0.01, sigma_moment: float = 5e-4, header: str = "") -> None:
     """An example campaign file: ``standard_conditions`` through the FMU with ``params``, plus noise."""

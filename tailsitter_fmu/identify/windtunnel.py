@@ -22,6 +22,9 @@ from .campaign import WRENCH, Campaign
 from .constraints import DEFAULT_MARGIN, bound_constraints, phi_constraints, relevant
 from .lsq import Fit, Problem, fit
 from .noise import KINDS
+
+WEIGHTS = ("mixed",)     # the noise model of the weights (a pre-test choice of a simpler one narrows the intervals
+                         # when it picks one too simple: docs/identification.md)
 from .regressors import coefficients, regressors
 
 NOT_STATIC = {
@@ -48,8 +51,8 @@ class TunnelResult:
 def identify(camp: Campaign, params: Mapping[str, float], fix: list[str] | None = None,
              margin: float = DEFAULT_MARGIN, noise: tuple[str, ...] | list[str] | None = None) -> TunnelResult:
     """Fit the campaign; ``params`` are the given values (starting point of the estimated ones, the
-    kept values of the others); ``noise``: the noise models each channel's is chosen from (noise.py;
-    default all three, by BIC)."""
+    kept values of the others); ``noise``: the noise models the weights of each channel are chosen from
+    (noise.py, least BIC; default the mixed one, which contains the others: docs/identification.md)."""
     bad = [k for k in (noise or ()) if k not in KINDS]
     if bad or (noise is not None and not noise):
         raise catalog.IdentificationError(f"noise model {bad[0] if bad else '(none)'!r}: one of {', '.join(KINDS)}")
@@ -65,7 +68,7 @@ def identify(camp: Campaign, params: Mapping[str, float], fix: list[str] | None 
 
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
     pr = Problem(names, dict(params), model, camp.wrench, WRENCH, cons, what=f"the campaign {camp.source}",
-                 groups=(0, 0, 0, 1, 1, 1), noise=tuple(noise) if noise else KINDS, hc3=True)
+                 groups=(0, 0, 0, 1, 1, 1), noise=tuple(noise) if noise else WEIGHTS, noise_report=KINDS, hc3=True)
     f = fit(pr)
     return TunnelResult(camp, f, f.params, tuple(fix), margin, _notes(camp, f.params))
 
@@ -96,7 +99,9 @@ def report(res: TunnelResult, given: str) -> str:
              f"{c.column('beta_deg').max():g} deg",
              f"given values (start of the estimated parameters, value of the others): {given}",
              "method: weighted least squares on the model's own wrench F_x..M_z (Eqs. 14-21, 62-68, 79, 93-98; "
-             "docs/identification.md), per-component weights from the residuals, Phi kept positive definite",
+             "docs/identification.md), each value weighted by its noise as the residuals show it (a constant and a "
+             "load-proportional part per channel, by maximum likelihood with the parameters), Phi kept positive "
+             "definite",
              ""]
     lines += rp.common(res.fit, res.params, res.margin) + [""]
     lines += rp.kept(res.fit, res.params, {k: v for k, v in NOT_STATIC.items()}, res.fixed, GEOMETRY)

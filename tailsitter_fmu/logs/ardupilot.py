@@ -9,7 +9,9 @@ Sources (ArduPlane 4.5 message names):
 - body rates and specific force ``IMU`` instance 0 (``GyrX..Z`` rad/s, ``AccX..Z`` m/s2, body axes);
 - airspeed ``ARSP`` instance 0 (optional: a log without it has no ``airspeed`` column);
 - servo outputs ``RCOU`` ``C1..C14`` (PWM, us) through the SITL bridge's mixer
-  (tailsitter_fmu/sitl/mixer.py) to ``omega1 omega2 delta1 delta2``;
+  (tailsitter_fmu/sitl/mixer.py) to ``omega1 omega2 delta1 delta2``; RCOU comes at 25 Hz, and between
+  its samples the outputs are reconstructed at the loop rate from the rate controllers' outputs the log
+  holds at the loop rate (``RATE``, ``TSIT``, ``PIDR``, ``PIDP``: logs/servo_rate.py), linear elsewhere;
 - ``MODE`` (the flight mode number, column ``mode``), ``STAT`` (``Armed``, ``isFlying``, ``Stage``)
   and, for a tail sitter (``Q_TAILSIT_ENABLE`` > 0), ``QTUN`` (``Trn``: the transition state,
   ``Ast``: assisted flight) and ``CMD`` (the mission item flown) for the ``phase`` column (:func:`phases`).
@@ -26,6 +28,7 @@ import numpy as np
 from ..flight.phases import CODES
 from .common import FloatArray, LogError, LogInfo, Series, assemble, hold, median_rate
 from .dataflash import DataFlash
+from .servo_rate import ControllerSet, check, reconstruct
 
 # ArduPlane's flight modes (mode number -> phase code; None: the phase follows the autopilot's flight
 # stage, STAT.Stage).  Modes not listed are refused by name.
@@ -213,13 +216,20 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
 
         rcou = _need(log, "RCOU", "the servo outputs")
         k = sum(1 for i in range(1, MAX_SERVOS + 1) if f"C{i}" in rcou)
-        pwm = np.stack([np.asarray(rcou[f"C{i}"], dtype=float) for i in range(1, k + 1)], axis=-1)
-        t_rc = _seconds(rcou["TimeUS"])
+        t_rc, first = np.unique(_seconds(rcou["TimeUS"]), return_index=True)
+        pwm = np.stack([np.asarray(rcou[f"C{i}"], dtype=float)[first] for i in range(1, k + 1)], axis=-1)
         try:
-            u = mixer.inputs(pwm)
+            mixer.inputs(pwm)               # the logged samples themselves, refused by name
         except MixerError as e:
             raise LogError(f"{p}: RCOU at t = {_mixer_time(e, t_rc)}: {e}") from None
-        act = Series("RCOU", t_rc, {n: u[:, i] for i, n in enumerate(("omega1", "omega2", "delta1", "delta2"))})
+        params = _params(log)
+        loop = 1.0 / median_rate(t_imu)
+        sets = _controller_sets(log)
+        rec = reconstruct(t_rc, pwm, sets, t_imu, loop)
+        lo, hi = _servo_range(params, pwm)
+        u = mixer.inputs(np.clip(rec.pwm, lo, hi))
+        check_us = check(t_rc, pwm, sets, loop) if rec.share > 0.0 else (float("nan"), float("nan"))
+        act = Series("RCOU", rec.t, {n: u[:, i] for i, n in enumerate(("omega1", "omega2", "delta1", "delta2"))})
 
         continuous = {"rates": rates, "nav": nav, "act": act}
         arsp = log.table("ARSP")
@@ -234,7 +244,6 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
                     "stat": Series("STAT", _seconds(stat["TimeUS"]), {"armed": stat["Armed"], "_flying": stat["isFlying"],
                                                                       "_stage": stat["Stage"]})}
         qtun = log.table("QTUN")
-        params = _params(log)
         tailsitter = params.get("Q_TAILSIT_ENABLE", 0.0) > 0.0
         if tailsitter and qtun is not None and "Trn" in qtun and "Ast" in qtun:
             discrete["qtun"] = Series("QTUN", _seconds(qtun["TimeUS"]), {"_trn": qtun["Trn"], "_ast": qtun["Ast"]})
@@ -244,7 +253,45 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
         cols = assemble(p, t_imu, att, continuous, discrete)
         cols["phase"] = phases(cols["mode"], cols["armed"], cols.pop("_flying"), cols.pop("_stage"),
                                cols.pop("_trn", None), cols.pop("_ast", None), p, cols.pop("_item", None)).astype(float)
-        return cols, LogInfo("bin", params, lowpass(params), median_rate(t_rc))
+        return cols, LogInfo("bin", params, lowpass(params), median_rate(t_rc), rec.share,
+                             tuple(sorted(rec.used)), check_us, 1.0 / loop)
+
+
+def _controller_sets(log: DataFlash) -> list[ControllerSet]:
+    """The rate controllers' outputs the log holds (servo_rate.py): the VTOL controller's RATE (ROut,
+    POut and YOut times the tail sitter's gain scaling TSIT.Ss, AOut) and the fixed-wing PIDR, PIDP
+    (P + I + D + FF + DFF)."""
+    sets = []
+    rate = log.table("RATE")
+    if rate is not None and rate["TimeUS"].size > 2:
+        t, i = np.unique(_seconds(rate["TimeUS"]), return_index=True)
+        ss = np.ones(t.size)
+        tsit = log.table("TSIT")
+        if tsit is not None and tsit["TimeUS"].size > 1 and "Ss" in tsit:
+            ts, j = np.unique(_seconds(tsit["TimeUS"]), return_index=True)
+            ss = np.interp(t, ts, np.asarray(tsit["Ss"], dtype=float)[j])
+        v = {c: np.asarray(rate[c], dtype=float)[i] for c in ("ROut", "POut", "YOut", "AOut")}
+        sets.append(ControllerSet("RATE", t, np.stack([v["ROut"], v["POut"] * ss, v["YOut"] * ss, v["AOut"]],
+                                                      axis=1)))
+    pid = [log.table(n) for n in ("PIDR", "PIDP")]
+    if all(x is not None and x["TimeUS"].size > 2 for x in pid):
+        parts = []
+        for x in pid:
+            t, i = np.unique(_seconds(x["TimeUS"]), return_index=True)
+            total = sum(np.asarray(x[c], dtype=float)[i] for c in ("P", "I", "D", "FF", "DFF") if c in x)
+            parts.append((t, total))
+        t0 = parts[0][0]
+        sets.append(ControllerSet("PIDR, PIDP", t0, np.stack([parts[0][1], hold(t0, *parts[1])], axis=1)))
+    return sets
+
+
+def _servo_range(params: dict[str, float], pwm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each servo's PWM range: SERVOn_MIN .. SERVOn_MAX as the log's parameters say, else the range of its
+    logged samples (a reconstruction never leaves what the autopilot can output)."""
+    k = pwm.shape[1]
+    lo = np.array([params.get(f"SERVO{i + 1}_MIN", np.min(pwm[:, i])) for i in range(k)])
+    hi = np.array([params.get(f"SERVO{i + 1}_MAX", np.max(pwm[:, i])) for i in range(k)])
+    return np.minimum(lo, pwm.min(axis=0)), np.maximum(hi, pwm.max(axis=0))
 
 
 def _mixer_time(e: Exception, t: FloatArray) -> str:

@@ -41,6 +41,12 @@ class LogInfo:
     lowpass_hz: Mapping[str, float]         # column -> cutoff (Hz) of the second-order low-pass filter the
                                             # autopilot applied to it before logging (absent: none known)
     actuator_hz: float = float("nan")       # how often the log holds the actuator outputs (median rate, Hz)
+    actuator_loop_share: float = 0.0        # of the actuator log's intervals, those reconstructed at the loop
+                                            # rate from the controllers' outputs (logs/servo_rate.py)
+    actuator_sources: tuple[str, ...] = ()  # the controller outputs it used
+    actuator_check_us: tuple[float, float] = (float("nan"), float("nan"))   # servo_rate.check: (reconstructed,
+                                            # linear) rms of each actuator sample predicted from its neighbours
+    loop_hz: float = float("nan")           # the autopilot's loop rate (its IMU samples' median rate)
 
 
 def median_rate(t: FloatArray) -> float:
