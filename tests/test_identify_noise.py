@@ -125,4 +125,4 @@ def test_the_report_names_the_noise_model_and_checks_it(large) -> None:
     for c in ("F_z", "M_x", "M_y", "M_z"):
         line = next(x for x in text.splitlines() if x.strip().startswith(c + " ") and "noise model found" in x)
         assert "% of the load + " in line and "(mixed)" in line, line
-    assert "Sandwich check (HC3" in text and "Determined (the 95 % interval within +-10 % of the estimate)" in text
+    assert "Sandwich check (HC3" in text and "Determined (the 95 % interval within +-5 % of the estimate)" in text

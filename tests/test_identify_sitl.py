@@ -1,28 +1,31 @@
-"""Issue 20's flight test with the real ArduPlane: the shipped circuit (VTOL take-off, transition, circuit,
-back-transition, VTOL landing, in still air) flown by ArduPlane 4.5.7 SITL through the bridge with a
-PERTURBED vehicle (every estimable parameter moved, 5 to 67 %, within what the MAVion's ArduPlane tuning
-still flies), then ``tailsitter-fmu identify flight`` from the MAVion's values:
+"""Issues 20 and 26: the real ArduPlane flies the shipped circuit (VTOL take-off, transition, circuit,
+back-transition, VTOL landing, in still air) through the bridge with a PERTURBED vehicle (every estimable
+parameter moved, 5 to 67 %, within what the MAVion's ArduPlane tuning still flies), with the shipped
+mavion.parm and its logging block (LOG_BITMASK bit 20: the rate controllers' outputs every loop), the
+bridge recording its CSV at 300 Hz; then ``tailsitter-fmu identify flight`` from the MAVion's values:
 
-(a) from the bridge's CSV (the FMU's truth at 100 Hz, the actuators acting, the ground contact): every
-    parameter back within CSV_TOL.  Measured on six flights (this vehicle three times, another
-    perturbation twice, the MAVion): the force side and xi_m to round-off (1e-14, 7e-6), the damping
-    to 1e-3, km 4e-3, the inertias 0.1 to 1.1 % low (the moment's trapezoid over 10 ms steps of the
-    20-30 ms actuator lags);
-(b) from ArduPilot's own DataFlash log, what an autopilot knows: its EKF3's attitude and velocity (25 Hz),
-    its IMU (300 Hz, after its 20 Hz low-pass filters: read 11.3 ms later), its servo outputs (RCOU at
-    25 Hz) through the SITL mixer and the given actuator lags (``--set actuator_dynamics=1``), resampled
-    onto 100 Hz (``--rate 100``: three times faster to fit than the IMU's 300 Hz, the default, and
-    within 2 % points of it), the ground found from the log.  Looser, and only for what the log
-    determines (BIN_TOL; the worst of the six flights is 0.28 to 0.41 of each bound): Cd0 0.9 %, Cy0
-    2.9 % (the EKF's velocity wanders by 5-7 cm/s, like a wind), kf 0.16 %, xi_m 0.55 %, Jyy 6 %,
-    Jzz 5 %, phi_mw_r 9 %.  The others are data-limited: the lift's split (Cla, xi_f) and the roll
-    axis (Jxx, phi_mw_p, km) by the 25 Hz servo log (the differential elevon, which the roll loop
-    moves at 5-12 Hz, is known to 20 % rms between its samples): 13 to 27 % off on Jxx; ac_offset
-    4-10 %; the pitch damping by the EKF's velocity wander (12 to 46 %).  BIN_GUARD only bounds those
-    (a fit without the actuator lags fails it: km -54 %, phi_mw_p -62 %), phi_mw_q not at all
-    (docs/identification.md has the figures).
+(a) from the bridge's CSV (the FMU's truth: the actuators acting, the ground contact): every parameter
+    back within CSV_TOL (the force side and xi_m to round-off, the damping to 5e-3, km and the inertias
+    to 1.5-3 %: the moment's trapezoid over the samples of the 20-30 ms actuator lags);
+(b) the same CSV with the noise of a real MEMS IMU added (examples/identification/flight_coverage.py: a
+    BMI088's densities), NOISE_SEEDS draws: the 95 % intervals (the coloured-residual one or the block
+    jackknife's, the wider) hold the truth as often as the two-sided 99 % region of the count allows
+    (identify/coverage.py, with the estimates' correlation within one fit), where the independent-sample
+    intervals do not;
+(c) from ArduPilot's own DataFlash log, what an autopilot knows: its EKF3's attitude and velocity, its IMU
+    after its 20 Hz filters (read 11.3 ms later), its servo outputs (RCOU at 25 Hz) reconstructed at the
+    loop rate between their samples from the rate controllers' outputs (logs/servo_rate.py) through the
+    SITL mixer and the given actuator lags (``--set actuator_dynamics=1``), resampled onto 100 Hz: every
+    parameter the report calls determined (95 % interval within +-5 %) within 5 % of the truth; the
+    intervals of Jxx, km, kf (outside theirs before issue 26) and of every other parameter but those the
+    EKF's velocity noise biases (Cy0, Cd0: errors in the regressors, which no interval here contains) and
+    the roll axis' damping and the lift's split (phi_mw_p, Cla, xi_f) hold the truth; in all at least
+    BIN_INSIDE of the 14.  Measured on six flights of three vehicles (docs/identification.md): 66 of 84
+    intervals hold the truth, Cy0 in none (1.5 to 2.8 % high against +-0.9 to 1.7 %), Cd0 in 2, phi_mw_p
+    in 3, Cla and xi_f in 4 of 6; 11 to 13 of 14 on this vehicle's two flights.
 
-Every bound is below the perturbation of its parameter: the MAVion's values, the fit's start, fail it.
+Every CSV bound is below the perturbation of its parameter: the MAVion's values, the fit's start, fail it.
+The coverage studies over more flights and vehicles: docs/identification.md.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,15 +49,18 @@ PERTURBED = dict(Cd0=0.12, Cy0=0.12, Cla=6.6, ac_offset=-0.025, xi_f=0.30, xi_m=
                  phi_mw_p=0.30, phi_mw_q=0.40, phi_mw_r=0.15, Jxx=0.0045, Jyy=0.0045, Jzz=0.0090)
 CSV_TOL = dict(Cd0=1e-9, Cy0=1e-9, Cla=1e-9, ac_offset=1e-9, xi_f=1e-9, kf=1e-9, xi_m=1e-4, km=1.5e-2,
                phi_mw_p=5e-3, phi_mw_q=5e-3, phi_mw_r=5e-3, Jxx=3e-2, Jyy=3e-2, Jzz=3e-2)
-BIN_TOL = dict(Cd0=0.03, Cy0=0.08, kf=0.005, xi_m=0.02, Jyy=0.15, Jzz=0.12, phi_mw_r=0.25)
-BIN_GUARD = dict(Cla=0.4, xi_f=0.4, ac_offset=0.4, km=0.4, phi_mw_p=0.4, Jxx=0.4)
+DETERMINED_TOL = 0.05        # a parameter the report calls determined: within 5 % of the truth
+EIV_LIMITED = ("Cy0", "Cd0", "phi_mw_p", "Cla", "xi_f")   # the .bin's documented misses (docstring)
+BIN_INSIDE = 11
+NOISE_SEEDS = (0, 1, 2)
 PHYSICS_PER_LOG_SECOND = (1e6 / 1200.0) / 833.0    # ArduPilot SITL's clock: 833 us per 1/1200 s frame
 
 
 @pytest.fixture(scope="module")
 def perturbed_flight(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
     sets = [a for k, v in PERTURBED.items() for a in ("--set", f"{k}={v!r}")]
-    f = fly_ardupilot(tmp_path_factory.mktemp("perturbed") / "perturbed.csv", instance(16), *sets, fmu=fmu_path)
+    f = fly_ardupilot(tmp_path_factory.mktemp("perturbed") / "perturbed.csv", instance(16), "--record-rate", "300",
+                      *sets, fmu=fmu_path)
     assert f.returncode == 0 and "landed upright" in f.stdout, f.stdout + f.stderr
     return f
 
@@ -74,10 +81,10 @@ def _rel(got: dict[str, float], names) -> dict[str, float]:
 
 def test_the_bounds_would_fail_the_mavion_s_values() -> None:
     mavion = with_overrides(None, {})
-    for tol in (CSV_TOL, BIN_TOL):
-        worst = {k: abs(mavion[k] / PERTURBED[k] - 1.0) for k in tol}
-        assert all(worst[k] > tol[k] for k in tol), {k: (worst[k], tol[k]) for k in tol if worst[k] <= tol[k]}
-    assert set(CSV_TOL) == set(PERTURBED) and set(BIN_TOL) | set(BIN_GUARD) == set(PERTURBED) - {"phi_mw_q"}
+    worst = {k: abs(mavion[k] / PERTURBED[k] - 1.0) for k in CSV_TOL}
+    assert all(worst[k] > CSV_TOL[k] for k in CSV_TOL), {k: (worst[k], CSV_TOL[k]) for k in CSV_TOL
+                                                        if worst[k] <= CSV_TOL[k]}
+    assert set(CSV_TOL) == set(PERTURBED)
 
 
 def test_the_bridge_s_csv_is_identified_back(perturbed_flight: ArduPilotFlight, tmp_path: Path) -> None:
@@ -89,21 +96,70 @@ def test_the_bridge_s_csv_is_identified_back(perturbed_flight: ArduPilotFlight, 
     assert re.search(r"\d+ samples on or near the ground left out", report)
 
 
+def _inside(fit, truth: dict[str, float]) -> np.ndarray:
+    t = np.array([truth[n] for n in fit.names])
+    return (fit.ci[:, 0] <= t) & (t <= fit.ci[:, 1])
+
+
+def test_the_csv_with_imu_noise_holds_the_truth_in_its_intervals(perturbed_flight: ArduPilotFlight) -> None:
+    """NOISE_SEEDS draws of a BMI088's noise on the CSV's rates and specific force: the count of intervals
+    holding the truth within the 99 % region; the independent-sample intervals (Fit.se_iid) fall below it
+    (the residuals are coloured: the filter's window, the actuator lags' trapezoid)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples" / "identification"))
+    from flight_coverage import _noisy
+
+    from tailsitter_fmu.identify import flight
+    from tailsitter_fmu.identify.coverage import total_acceptance
+    from tailsitter_fmu.identify.flight_data import read_flight
+
+    cols = read_flight(perturbed_flight.csv)
+    truth = with_overrides(None, PERTURBED)
+    hits, iid, corr = [], [], []
+    for seed in NOISE_SEEDS:
+        f = flight.identify(_noisy(cols, seed), with_overrides(None, {})).fit
+        hits.append(_inside(f, truth))
+        t = np.array([truth[n] for n in f.names])
+        iid.append(np.abs(f.estimate - t) <= f.t_quantile * f.se_iid)
+        corr.append(f.corr)
+    lo, hi = total_acceptance(len(NOISE_SEEDS), np.mean(corr, axis=0))
+    assert lo <= int(np.sum(hits)) <= hi, (int(np.sum(hits)), lo, hi, dict(zip(f.names, np.sum(hits, axis=0))))
+    assert int(np.sum(iid)) < lo, (int(np.sum(iid)), lo)
+
+
 def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, tmp_path: Path) -> None:
     said: list[str] = []
     got = _identify(perturbed_flight.bin, tmp_path / "bin.toml", "--set", "actuator_dynamics=1", "--rate", "100",
                     said=said)
-    assert "note: the log holds the actuator outputs at 25 Hz only" in said[0] and "act at once" not in said[0]
-    rel = _rel(got, {**BIN_TOL, **BIN_GUARD})
-    assert all(rel[k] < BIN_TOL[k] for k in BIN_TOL), rel
-    assert all(rel[k] < BIN_GUARD[k] for k in BIN_GUARD), rel
+    assert "act at once" not in said[0]
     assert got["actuator_dynamics"] == 1                        # the identified vehicle keeps its given lags
     report = (tmp_path / "bin.report.txt").read_text()
-    for words in ("p, q, r, accel_x, accel_y, accel_z read 11.3 ms later", "steps 3.332 to 4.165 ms) onto",
+    assert re.search(r"steps 3.332 to [0-9.]+ ms\) onto", report), report
+    for words in ("p, q, r, accel_x, accel_y, accel_z read 11.3 ms later",
                   "the logged commands through the given actuator dynamics (tau_omega 0.03 s, tau_delta 0.02 s",
                   "or at rest on less than 90% of the weight in thrust) or within 0.5 s of it left out",
-                  "the log holds the actuator outputs at 25 Hz only"):   # (the roll axis is log-limited)
+                  "standard errors: corrected for coloured residuals (Morelli and Klein 1997)"):
         assert words in report, words
+    # the servo outputs between the 25 Hz RCOU samples from the rate controllers' loop-rate outputs
+    m = re.search(r"the log holds the servo outputs at 25 Hz \(RCOU\), between its samples reconstructed at the loop "
+                  r"rate \(300 Hz\) from the rate controllers' outputs \(PIDR, PIDP, RATE\) over (\d+) % of the log",
+                  report)
+    assert m and int(m.group(1)) >= 90, report
+    # every parameter the report calls determined: within 5 % of the truth
+    rows = {r[0]: r for r in re.findall(r"^  (\w+) +\S+ +(\S+) +(\S+) +\S+  \[(\S+), (\S+)\] +\S+ *(.*)$", report,
+                                        re.M)}
+    assert set(rows) == set(PERTURBED), report
+    determined = [n for n, r in rows.items() if r[5] == ""]
+    assert len(determined) >= 4, report
+    assert all(abs(float(rows[n][1]) / PERTURBED[n] - 1.0) < DETERMINED_TOL for n in determined), \
+        {n: rows[n] for n in determined}
+    assert re.search(r"^Determined \(the 95 % interval within \+-5 % of the estimate\): " + ", ".join(determined)
+                     + "$", report, re.M), report
+    # the intervals hold the truth but for the documented errors in the regressors
+    inside = {n: float(r[3]) <= PERTURBED[n] <= float(r[4]) for n, r in rows.items()}
+    assert all(inside[n] for n in rows if n not in EIV_LIMITED), {n: rows[n] for n in rows if not inside[n]}
+    assert sum(inside.values()) >= BIN_INSIDE, {n: rows[n] for n in rows if not inside[n]}
+    assert "the IMU's scale factors known to 0.2 % (accelerometer) and 0.3 % (gyro)" in report
+    assert "the actuators between their logged samples: the estimates with the other history the log allows" in report
     # the samples fitted are in the air: after the lift-off, before the touchdown (the bridge's truth)
     m = re.search(r"samples at (\S+) Hz, t = (\S+) to (\S+) s", report)
     assert m and m.group(1) == "100", report

@@ -86,7 +86,7 @@ def test_bin_columns_and_time_base(ardupilot) -> None:
     """Every column of a result, one time base: IMU 0's samples (300 Hz) inside the span every source
     covers, on ArduPilot's clock (s since boot: logging starts at arming, inside the bridge's record)."""
     c = ardupilot.log
-    assert list(c) == list(COLUMNS)
+    assert list(c)[:len(COLUMNS)] == list(COLUMNS) and set(c) - set(COLUMNS) <= {"log_gap", "omega1_alt", "omega2_alt", "delta1_alt", "delta2_alt"}
     t = c["time"]
     assert np.all(np.diff(t) > 0)
     assert 295.0 < 1.0 / np.median(np.diff(t)) < 305.0

@@ -97,7 +97,7 @@ def _record(fit, truth: dict[str, float]) -> dict:
             "se_iid": fit.se_iid.tolist(), "jackknifed": list(fit.jackknifed)}
 
 
-def study(directory: Path, seeds: int) -> dict:
+def study(directory: Path, seeds: int, kinds: tuple[str, ...] = ("csv", "bin")) -> dict:
     from tailsitter_fmu.identify import flight
     from tailsitter_fmu.identify.flight_data import read_flight
     from tailsitter_fmu.parameters import with_overrides
@@ -108,16 +108,18 @@ def study(directory: Path, seeds: int) -> dict:
         if name not in VEHICLES:
             continue
         truth = with_overrides(None, VEHICLES[name])
-        cols = read_flight(csv)
-        for seed in range(seeds):
+        cols = read_flight(csv) if "csv" in kinds else {}
+        for seed in range(seeds if "csv" in kinds else 0):
             t0 = time.monotonic()
             f = flight.identify(_noisy(cols, 1000 * seeds + seed), with_overrides(None, {})).fit
             results["csv"].append({"flight": csv.name, "seed": seed, "seconds": time.monotonic() - t0,
                                    **_record(f, truth)})
             print(f"{csv.name} seed {seed}: {_line(results['csv'][-1])}", flush=True)
+        if "bin" not in kinds:
+            continue
         t0 = time.monotonic()
         f = flight.identify(read_flight(csv.with_suffix(".bin"), rate=BIN_RATE),
-                            with_overrides(None, {"actuator_dynamics": 1})).fit
+                            with_overrides(None, {"actuator_dynamics": 1}), imu_scale_sd=flight.LOG_IMU_SCALE_SD).fit
         results["bin"].append({"flight": csv.with_suffix(".bin").name, "seconds": time.monotonic() - t0,
                                **_record(f, truth)})
         print(f"{csv.with_suffix('.bin').name}: {_line(results['bin'][-1])}", flush=True)
@@ -167,12 +169,13 @@ def main() -> None:
     s = sub.add_parser("study")
     s.add_argument("directory", type=Path)
     s.add_argument("--seeds", type=int, default=3)
+    s.add_argument("--only", choices=("csv", "bin"), help="identify only the CSVs or only the .bin logs")
     args = ap.parse_args()
     if args.what == "fly":
         fly(args.directory, args.flights)
         return
-    results = study(args.directory, args.seeds)
-    (args.directory / "coverage.json").write_text(json.dumps(results))
+    results = study(args.directory, args.seeds, (args.only,) if args.only else ("csv", "bin"))
+    (args.directory / f"coverage{'-' + args.only if args.only else ''}.json").write_text(json.dumps(results))
     print(summary(results))
 
 

@@ -58,10 +58,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     fl.add_argument("--rate", type=float, default=None, metavar="HZ",
                     help="resample every LOG onto this rate (default: a log at the median rate of its IMU samples, "
                     "a CSV at its own samples unless they are uneven)")
+    fl.add_argument("--imu-scale-sd", metavar="ACCEL,GYRO", default=None,
+                    help="standard uncertainties of the IMU's scale factors, fractions, in the intervals (default "
+                    "0.002,0.003 for a .bin or .ulg: a calibrated MEMS IMU; 0,0 for a CSV)")
     fl.add_argument("--mixer", metavar="FILE", help="how a log's servo outputs become omega1 omega2 delta1 delta2: "
                     "for a .bin the SITL bridge's mixer TOML (docs/sitl.md), for a .ulg the PX4 actuator map "
                     "(docs/logs.md); default the MAVion's")
     return p
+
+
+def _imu_scale(args: argparse.Namespace) -> tuple[float, float]:
+    from ..identify.flight import LOG_IMU_SCALE_SD
+
+    if args.imu_scale_sd is None:
+        logs = any(Path(p).suffix.lower() in (".bin", ".ulg") for p in args.logs)
+        return LOG_IMU_SCALE_SD if logs else (0.0, 0.0)
+    try:
+        a, g = (float(x) for x in args.imu_scale_sd.split(","))
+    except ValueError:
+        raise UserError(f"--imu-scale-sd {args.imu_scale_sd!r} must be ACCEL,GYRO (two fractions, e.g. 0.002,0.003)")
+    if not (0.0 <= a < 0.5 and 0.0 <= g < 0.5):
+        raise UserError(f"--imu-scale-sd {args.imu_scale_sd!r}: each must be a fraction in [0, 0.5)")
+    return a, g
 
 
 def _outputs(args: argparse.Namespace) -> tuple[Path, Path, Path]:
@@ -113,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
                              "flying this model: add --set actuator_dynamics=1 with their tau_omega, tau_delta "
                              "(docs/identification.md)")
             res = mod.identify(flights, params, fix=args.fix, free=args.free, window=window, t0=args.t0,
-                               t1=args.t1, margin=margin, sources=list(args.logs))
+                               t1=args.t1, margin=margin, sources=list(args.logs), imu_scale_sd=_imu_scale(args))
             header = [f"identified by: tailsitter-fmu identify flight {' '.join(args.logs)}", f"given values: {src}"]
         check_vehicle(res.params)
         text = mod.report(res, src)

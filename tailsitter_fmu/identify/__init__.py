@@ -7,8 +7,11 @@ Modules, one job each:
 * ``regressors``: the wrench of Eqs. 14-21, 60-68, 79, 88, 93-98 written as a linear function of
   lifted coefficients (products of the physical parameters) given the flow;
 * ``parameters``: which physical parameters each command estimates, their units, what each needs;
-* ``lsq``: weighted Gauss-Newton with per-component variances, the positive-definiteness
-  constraint, standard errors and correlations;
+* ``lsq``: weighted Gauss-Newton with per-value variances, the positive-definiteness constraint,
+  standard errors (independent, coloured residuals, block jackknife, HC3) and correlations;
+* ``noise``: a channel's noise as the residuals show it (constant, load-proportional, mixed);
+* ``colored``: the coloured-residual covariance of Morelli and Klein; ``coverage``: the acceptance
+  regions of coverage counts;
 * ``rank``: refusing designs that cannot determine a parameter, naming it and why;
 * ``constraints``: Phi symmetric positive definite (Theorem III.1) and the other physical bounds;
 * ``bounds``: the values beyond physical reason that are refused before a fit;

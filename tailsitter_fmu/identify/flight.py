@@ -20,19 +20,22 @@ which the rank check then says.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from . import catalog
 from .constraints import DEFAULT_MARGIN, bound_constraints, phi_constraints, relevant
-from .flight_data import DEFAULT_WINDOW, FlightSamples, apply, apply_intervals, samples
+from .flight_data import ACTUATORS, DEFAULT_WINDOW, FlightSamples, apply, apply_intervals, samples
 from .lsq import Fit, Problem, fit
 from .regressors import Regressors, coefficients, regressors
 
 COMPONENTS = ("accel_x", "accel_y", "accel_z", "angacc_x", "angacc_y", "angacc_z")
 JACKKNIFE_BLOCKS = 10   # the block jackknife's blocks (docs/identification.md, "Standard errors")
+# a log's IMU scale factors, one standard uncertainty: the accelerometer's after a calibration (ArduPilot's
+# INS_ACCSCAL, 0.2 %), the gyro's, which nothing calibrates (a MEMS datasheet's +-0.5 % as a uniform spread, 0.3 %)
+LOG_IMU_SCALE_SD = (0.002, 0.003)
 
 
 @dataclass
@@ -148,11 +151,22 @@ class _Segment:
         return np.hstack([_dot(F, beta) + F0, torque @ Jinv.T])
 
 
+def _alternative(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The flight's columns with its actuators' alternative history between their samples (*_alt)."""
+    out = dict(cols)
+    for a in ACTUATORS:
+        out[a] = np.asarray(cols[f"{a}_alt"])
+    notes = getattr(cols, "notes", ())
+    return type(cols)(out, notes) if hasattr(cols, "notes") else out
+
+
 def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray], params: Mapping[str, float],
              fix: list[str] | None = None, free: list[str] | None = None, window: float = DEFAULT_WINDOW,
              t0: float | None = None, t1: float | None = None, margin: float = DEFAULT_MARGIN,
-             sources: list[str] | None = None) -> FlightResult:
-    """Fit one or more flights (column dicts, flight_data.py); ``params`` are the given values."""
+             sources: list[str] | None = None, imu_scale_sd: tuple[float, float] = (0.0, 0.0)) -> FlightResult:
+    """Fit one or more flights (column dicts, flight_data.py); ``params`` are the given values;
+    ``imu_scale_sd``: the standard uncertainties of the accelerometer's and the gyro's scale factors
+    (fractions), in the intervals (the measured specific force and angular acceleration scaled)."""
     if isinstance(flights, Mapping):
         flights = [flights]
     if not flights:
@@ -173,11 +187,28 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
     def model(p: Mapping[str, complex]) -> np.ndarray:
         return np.vstack([g.model(p) for g in parts])
 
+    alternatives = ()
+    if any(all(f"{a}_alt" in c for a in ACTUATORS) for c in flights):
+        alt_parts = [_Segment(replace(samples(_alternative(c), params, window, t0, t1, src), valid=s.valid), params)
+                     if all(f"{a}_alt" in c for a in ACTUATORS) else g
+                     for c, src, s, g in zip(flights, sources, segs, parts)]
+
+        def alt_model(p: Mapping[str, complex]) -> np.ndarray:
+            return np.vstack([g.model(p) for g in alt_parts])
+
+        alternatives = (alt_model,)
+
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
     shortest = max(s.window for s in segs)
     what = "the flight" if len(segs) == 1 else f"the {len(segs)} flights"
+    acc_sd, gyro_sd = imu_scale_sd
+    if not (acc_sd >= 0.0 and gyro_sd >= 0.0):
+        raise catalog.IdentificationError(f"the IMU's scale uncertainties {acc_sd:g}, {gyro_sd:g} must be >= 0")
+    systematic = tuple((np.hstack([y[:, :3] * a, y[:, 3:] * g]), sd)
+                       for a, g, sd in ((1.0, 0.0, acc_sd), (0.0, 1.0, gyro_sd)) if sd > 0.0)
     f = fit(Problem(names, dict(params), model, y, COMPONENTS, cons, colored=shortest, what=what,
-                    groups=(0, 0, 0, 1, 1, 1), jackknife=JACKKNIFE_BLOCKS))
+                    groups=(0, 0, 0, 1, 1, 1), jackknife=JACKKNIFE_BLOCKS, alternatives=alternatives,
+                    systematic=systematic))
     times = np.concatenate([s.time[s.valid] for s in segs])
     seg = np.concatenate([np.full(int(np.count_nonzero(s.valid)), k) for k, s in enumerate(segs)])
     notes = sorted({n for s in segs for n in s.notes})
@@ -187,6 +218,17 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
                  f"jackknife over {JACKKNIFE_BLOCKS} blocks of {len(times) // JACKKNIFE_BLOCKS} samples: each "
                  "interval from the wider of the two" + (f" (the jackknife's: {', '.join(f.jackknifed)})"
                                                          if f.jackknifed else " (the coloured-residual one: all)"))
+    if f.se_systematic is not None:
+        notes.append(f"the IMU's scale factors known to {100 * acc_sd:.2g} % (accelerometer) and {100 * gyro_sd:.2g} % "
+                     "(gyro), one standard uncertainty each, in the intervals (the measured specific force and angular "
+                     "acceleration scaled): " + ", ".join(f"{n} {100 * u / abs(e):.2g} %" for n, u, e in
+                                                          zip(f.names, f.se_systematic, f.estimate) if e != 0.0))
+    if f.se_between is not None:
+        big = [(n, 100 * u / abs(e)) for n, u, e in zip(f.names, f.se_between, f.estimate) if e != 0.0]
+        notes.append("the actuators between their logged samples: the estimates with the other history the log allows "
+                     "(logs/servo_rate.py: linear where reconstructed from the controllers' outputs, the nearest sample "
+                     "held elsewhere) differ by " + ", ".join(f"{n} {x:.2g} %" for n, x in big)
+                     + ": taken as a standard uncertainty of each, in its interval")
     return FlightResult(segs, f, f.params, tuple(fix), times, seg, notes, margin)
 
 

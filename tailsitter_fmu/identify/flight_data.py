@@ -186,7 +186,8 @@ def samples(cols: Mapping[str, np.ndarray], params: Mapping[str, float], window_
     if n < 20:
         raise IdentificationError(f"{source}: {n} samples are too few for a flight fit")
     optional = (("vel_n", "vel_e", "vel_d", "u", "v", "w", "accel_x", "accel_y", "accel_z") + WIND
-                + ("airspeed", "ground_force", "phase", "log_gap") + tuple(f"{a}_act" for a in ACTUATORS))
+                + ("airspeed", "ground_force", "phase", "log_gap") + tuple(f"{a}_act" for a in ACTUATORS)
+                + tuple(f"{a}_alt" for a in ACTUATORS))
     used = REQUIRED + tuple(c for c in optional if c in cols)
     for name in used:
         x = _col(cols, name)
@@ -330,10 +331,11 @@ def actuator_notes(info) -> tuple[str, ...]:  # info: logs.LogInfo
     if info.actuator_loop_share >= LOOP_SHARE:
         return (f"the log holds the servo outputs at {info.actuator_hz:.3g} Hz (RCOU), {done}",)
     return (f"the log holds the servo outputs at {info.actuator_hz:.3g} Hz only (RCOU), {done}: elsewhere they are "
-            "interpolated, an error the coloured-residual intervals do not contain and the jackknife's only in part, "
+            "interpolated, an error the intervals contain only in part (the jackknife's, the other history between "
+            "the samples), "
             "so that the estimates the actuators' fast motions determine (the roll axis: Jxx, phi_mw_p, km; the "
             "lift's split Cla, xi_f) can be off by more than their intervals. Log the rate controllers' outputs at "
-            "the loop rate (LOG_BITMASK bit 20: docs/logs.md)",)
+            "the loop rate (ArduPlane: LOG_BITMASK bit 20, docs/logs.md)",)
 
 
 def read_flight(path: str | Path, mixer: object = None, rate: float | None = None) -> FlightColumns:

@@ -53,6 +53,11 @@ class Problem:
     colored: int = 0                    # > 0: standard errors for coloured residuals (colored.py), the lag chosen
                                         # from the residuals (colored.choose_lag), at least this many samples
     jackknife: int = 0                  # > 1: also the delete-a-block jackknife over this many blocks of samples
+    alternatives: tuple[Model, ...] = ()   # the model with other inputs the data allow: each estimate's change
+                                        # with one of them is a standard uncertainty of its own (Fit.se_between)
+    systematic: tuple[tuple[np.ndarray, float], ...] = ()   # (dy (N, C), sd): an error sd * dy of the measurements
+                                        # common to the whole data (a sensor's scale factor): its effect on the
+                                        # estimate, a standard uncertainty of its own (Fit.se_systematic)
     what: str = "the data"
     groups: tuple[int, ...] = ()        # components of one unit (forces, moments): one scale for the start
                                         # weights and the floor (a component that is all zeros, as the
@@ -100,6 +105,9 @@ class Fit:
     interval_from: str = "independent"  # the standard errors: "independent" or "colored" residuals
     jackknifed: tuple[str, ...] = ()    # the parameters whose wider jackknife interval is taken (Problem.jackknife)
     t_each: np.ndarray | None = None    # (p,) the t quantile of each parameter's interval
+    se_between: np.ndarray | None = None   # (p,) the uncertainty from Problem.alternatives (in se, cov: added)
+    se_systematic: np.ndarray | None = None   # (p,) the uncertainty from Problem.systematic (in se, cov: added)
+    se_statistical: np.ndarray | None = None   # (p,) se without it
     design: np.ndarray | None = None    # (N, C, p) the weighted Jacobian at the estimate (d fitted / d theta / sigma)
 
     @property
@@ -284,6 +292,22 @@ def _active_set(pr: Problem, theta: np.ndarray, w: np.ndarray, scales: np.ndarra
                               "of active constraints; check the given values (the damping phi_mw_* above all)")
 
 
+def _onto_bounds(pr: Problem, theta: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """A parameter that a bound of its own (km >= 0) holds, left beyond it by round-off (-3e-25), put on
+    it: the FMU refuses the smallest step beyond."""
+    theta = theta.copy()
+    for c in pr.constraints:
+        if len(c.uses) != 1 or c.uses[0] not in pr.names:
+            continue
+        k = pr.names.index(c.uses[0])
+        short = c.margin - float(np.real(c.fun(_full(pr, theta))))
+        if 0.0 < short <= 1e-9 * scales[k]:
+            g = float(_cgrad(pr, c, theta, scales)[k])
+            if g > 0.0:
+                theta[k] += 2.0 * short / g
+    return theta
+
+
 def _cgrad(pr: Problem, c: Constraint, theta: np.ndarray, scales: np.ndarray) -> np.ndarray:
     g = np.zeros(len(theta))
     for k in range(len(theta)):
@@ -414,7 +438,7 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     unconstrained = theta.copy()
     violated = [k.name for k in pr.constraints if float(np.real(k.fun(_full(pr, theta)))) < k.margin]
     if violated:
-        theta = _constrained(pr, theta, w, scales)
+        theta = _onto_bounds(pr, _constrained(pr, theta, w, scales), scales)
         _check_far(pr, theta, scales, "constrained least-squares")
         w, models, tried = _weights(pr, theta, w, scales)
     fitted = _eval(pr, theta)
@@ -469,6 +493,28 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
         cov = cov * np.outer(sc, sc)
         tq_each = np.where(wider, t_jk, tq)
         jackknifed = tuple(n for n, x in zip(names, wider) if x)
+    se_stat = std(cov)
+    cov_b = None
+    if pr.alternatives:
+        from dataclasses import replace
+
+        cov_b = np.zeros_like(cov)
+        for alt in pr.alternatives:
+            with np.errstate(all="ignore"):
+                delta = _lm(replace(pr, model=alt), theta.copy(), w, scales) - theta
+            if np.all(np.isfinite(delta)):
+                cov_b += np.outer(delta, delta)
+        cov_b = along(cov_b)
+        cov = cov + cov_b
+    cov_s = None
+    if pr.systematic:
+        cov_s = np.zeros_like(cov)
+        for dy, sd in pr.systematic:
+            g = np.einsum("ncp,nc->p", J / d, dy * w)
+            delta = (Hi @ g) / d                      # the one-step change of the estimate for the error dy
+            cov_s += sd * sd * np.outer(delta, delta)
+        cov_s = along(cov_s)
+        cov = cov + cov_s
     se = std(cov)
     ci = np.stack([theta - tq_each * se, theta + tq_each * se], axis=1)
     full = {k: float(v) for k, v in pr.params.items()}
@@ -477,4 +523,5 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
                violated, [k.name for k in active], passes, full, held=tuple(held), noise=tuple(models),
                candidates=tuple(tuple(t) for t in tried), weights=w, se_iid=std(cov_iid),
                se_hc3=std(along(cov_hc3)) if cov_hc3 is not None else None, colored_lag=lag, se_colored=std(cov_col),
-               se_jackknife=std(cov_jk), interval_from=source, jackknifed=jackknifed, t_each=tq_each, design=J)
+               se_jackknife=std(cov_jk), interval_from=source, jackknifed=jackknifed, t_each=tq_each, design=J,
+               se_between=std(cov_b), se_statistical=se_stat, se_systematic=std(cov_s))

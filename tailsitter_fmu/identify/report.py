@@ -14,7 +14,7 @@ from . import noise as noise_models
 from .constraints import phi_min_eigenvalue
 from .lsq import CONFIDENCE, Fit
 
-DETERMINED = 0.10   # a 95 % interval within this share of the estimate either side: "determined"
+DETERMINED = 0.05   # a 95 % interval within this share of the estimate either side: "determined"
 WIDE = 0.50         # within this: "wide"; beyond it: "not determined by these data"
 HC3_FLAG = 1.25     # the sandwich's standard error this many times the noise model's (or 1 / it): flagged
 

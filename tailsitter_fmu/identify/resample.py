@@ -116,7 +116,7 @@ def resample(cols: Mapping[str, np.ndarray], rate: float | None = None, delays: 
         gap = np.zeros(n, dtype=bool)
         for i in gaps:
             gap |= (grid > t[i] - late) & (grid < t[i + 1])
-        out["log_gap"] = gap.astype(float)
+        out["log_gap"] = np.maximum(out.get("log_gap", 0.0), gap.astype(float))
     held = ", ".join(c for c in DISCRETE if c in out) or "no discrete column"
     notes = [f"resampled from {t.size} samples (steps {dt.min() * 1e3:.4g} to {dt.max() * 1e3:.4g} ms) onto {n} "
              f"at {rate:.6g} Hz: linear, the quaternion renormalised, {held} held"]

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import COLUMNS, FloatArray, LogError, LogInfo
+from .common import COLUMNS, OPTIONAL_COLUMNS, FloatArray, LogError, LogInfo
 
 __all__ = ["COLUMNS", "LogError", "LogInfo", "ULOG_MAGIC", "DATAFLASH_MAGIC", "log_kind", "read_log", "read_log_info"]
 
@@ -36,7 +36,7 @@ def log_kind(head: bytes) -> str | None:
 
 
 def _ordered(cols: dict[str, FloatArray]) -> dict[str, FloatArray]:
-    return {k: cols[k] for k in COLUMNS if k in cols}
+    return {k: cols[k] for k in (*COLUMNS, *OPTIONAL_COLUMNS) if k in cols}
 
 
 def read_log(path: str | Path, mixer=None) -> dict[str, FloatArray]:

@@ -16,7 +16,10 @@ Sources (ArduPlane 4.5 message names):
   and, for a tail sitter (``Q_TAILSIT_ENABLE`` > 0), ``QTUN`` (``Trn``: the transition state,
   ``Ast``: assisted flight) and ``CMD`` (the mission item flown) for the ``phase`` column (:func:`phases`).
 
-``time`` is ArduPilot's ``TimeUS`` in seconds: the autopilot's clock since its boot.
+``time`` is ArduPilot's ``TimeUS`` in seconds: the autopilot's clock since its boot.  ``log_gap`` (present
+when there are any) is 1 inside a gap of the IMU, XKQ, XKF1 or RCOU samples: messages the log dropped
+when it could not keep up (DSF.Dp), which no interpolation recovers.  ``omega1_alt .. delta2_alt``: the
+actuators another way the log allows between the RCOU samples (servo_rate.Reconstruction.alternative).
 """
 
 from __future__ import annotations
@@ -228,8 +231,11 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
         rec = reconstruct(t_rc, pwm, sets, t_imu, loop)
         lo, hi = _servo_range(params, pwm)
         u = mixer.inputs(np.clip(rec.pwm, lo, hi))
+        alt = mixer.inputs(np.clip(rec.alternative, lo, hi))
         check_us = check(t_rc, pwm, sets, loop) if rec.share > 0.0 else (float("nan"), float("nan"))
-        act = Series("RCOU", rec.t, {n: u[:, i] for i, n in enumerate(("omega1", "omega2", "delta1", "delta2"))})
+        names = ("omega1", "omega2", "delta1", "delta2")
+        act = Series("RCOU", rec.t, {n: u[:, i] for i, n in enumerate(names)}
+                     | {f"{n}_alt": alt[:, i] for i, n in enumerate(names)})
 
         continuous = {"rates": rates, "nav": nav, "act": act}
         arsp = log.table("ARSP")
@@ -251,10 +257,29 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
         if item is not None:
             discrete["item"] = item
         cols = assemble(p, t_imu, att, continuous, discrete)
+        gap = _gaps(cols["time"], [Series(f"IMU {IMU_INSTANCE}", t_imu), att, nav, Series("RCOU", t_rc)])
+        if gap.any():
+            cols["log_gap"] = gap.astype(float)
         cols["phase"] = phases(cols["mode"], cols["armed"], cols.pop("_flying"), cols.pop("_stage"),
                                cols.pop("_trn", None), cols.pop("_ast", None), p, cols.pop("_item", None)).astype(float)
         return cols, LogInfo("bin", params, lowpass(params), median_rate(t_rc), rec.share,
                              tuple(sorted(rec.used)), check_us, 1.0 / loop)
+
+
+GAP_STEPS = 3.0      # a source's step this many times its median one: messages the log dropped
+
+
+def _gaps(t: FloatArray, sources: list[Series]) -> np.ndarray:
+    """(n,) bool: the times t inside a gap of any of ``sources`` (a step longer than GAP_STEPS times its
+    median: the log dropped its messages there; an identification leaves those samples out)."""
+    out = np.zeros(t.size, dtype=bool)
+    for s in sources:
+        dt = np.diff(s.t)
+        if dt.size == 0:
+            continue
+        for i in np.flatnonzero(dt > GAP_STEPS * np.median(dt)):
+            out |= (t > s.t[i]) & (t < s.t[i + 1])
+    return out
 
 
 def _controller_sets(log: DataFlash) -> list[ControllerSet]:

@@ -25,6 +25,9 @@ SENSOR_COLUMNS = ("accel_x", "accel_y", "accel_z", "airspeed")
 INPUT_COLUMNS = ("omega1", "omega2", "delta1", "delta2")
 EXTRA_COLUMNS = ("phase", "mode", "armed")
 COLUMNS = ("time", *STATE_COLUMNS, *SENSOR_COLUMNS, *INPUT_COLUMNS, *EXTRA_COLUMNS)
+# present when the log has them: 1 inside a gap of its samples (dropped messages); the actuators another way
+# the log allows between its actuator samples (logs/servo_rate.py)
+OPTIONAL_COLUMNS = ("log_gap", "omega1_alt", "omega2_alt", "delta1_alt", "delta2_alt")
 
 
 class LogError(ValueError):

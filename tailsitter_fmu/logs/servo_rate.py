@@ -21,6 +21,13 @@ FIT_SHARE of the output's spread there; elsewhere (a set not logged in the windo
 fit that does not hold) the output stays linear between its samples.  A controller output sampled no
 faster than RCOU has no deviation from its own interpolation: the result is then the linear one.
 
+``Reconstruction.alternative`` is another history of the outputs that the log allows, as different from
+the reconstruction as what the log does not say: where an interval was reconstructed, the linear
+interpolation (the controllers' deviation left out); elsewhere the nearest sample held (a step at the
+interval's middle instead of the ramp: no delay, the other shape a signal between two samples can have).
+The identification's estimate with it instead shows how much the estimates depend on what the actuators
+did between their samples (flight.py).
+
 :func:`check` says how well it does on the log itself: each RCOU sample predicted from its two
 neighbours (the interval k-1 .. k+1 reconstructed as above without sample k), against the linear
 interpolation's prediction.
@@ -36,6 +43,7 @@ WINDOW = 8          # RCOU samples each side of an interval in the affine fit
 FIT_US = 1.0        # us: a fit this close (rms) to the samples is taken whatever the output's spread
 FIT_SHARE = 0.1     # or within this share of the output's standard deviation over the window
 HOLD_LOOPS = 1.5    # a controller sample is valid this many loop periods after its time stamp
+BRIDGE_LOOPS = 4.5  # a controller output missing (a dropped message) for up to this many loops is interpolated
 
 
 @dataclass(frozen=True)
@@ -53,14 +61,23 @@ class Reconstruction:
     pwm: np.ndarray               # (m, k)
     share: float                  # of the RCOU intervals, those with a controller set taken for some output
     used: dict[str, int]          # intervals per controller set
+    alternative: np.ndarray | None = None   # (m, k) another reconstruction the samples allow: see alternative()
 
 
 def held(tq: np.ndarray, ts: np.ndarray, x: np.ndarray, loop: float) -> np.ndarray:
-    """x (n, q) at its last sample at or before each tq (within HOLD_LOOPS loops; NaN otherwise)."""
+    """x (n, q) at its last sample at or before each tq, held within HOLD_LOOPS loops; across a gap of up
+    to BRIDGE_LOOPS loops (messages the log dropped) interpolated between the samples either side; NaN
+    where the gap is longer (the controller set was not logged there)."""
     i = np.searchsorted(ts, tq + 1e-7, side="right") - 1
-    ok = (i >= 0) & (tq - ts[np.clip(i, 0, None)] <= HOLD_LOOPS * loop)
-    out = x[np.clip(i, 0, None)].astype(float)
-    out[~ok] = np.nan
+    ic = np.clip(i, 0, ts.size - 1)
+    nxt = np.clip(i + 1, 0, ts.size - 1)
+    out = x[ic].astype(float)
+    fresh = (i >= 0) & (tq - ts[ic] <= HOLD_LOOPS * loop)
+    bridged = (i >= 0) & ~fresh & (i + 1 < ts.size) & (ts[nxt] - ts[ic] <= BRIDGE_LOOPS * loop)
+    if bridged.any():
+        f = ((tq - ts[ic]) / np.maximum(ts[nxt] - ts[ic], 1e-12))[bridged, None]
+        out[bridged] = x[ic][bridged] * (1.0 - f) + x[nxt][bridged] * f
+    out[~(fresh | bridged)] = np.nan
     return out
 
 
@@ -108,11 +125,14 @@ def reconstruct(t_rc: np.ndarray, pwm: np.ndarray, sets: list[ControllerSet], lo
     k_of = np.clip(np.searchsorted(t_rc, grid, side="right") - 1, 0, n - 2)
     frac = (grid - t_rc[k_of]) / (t_rc[k_of + 1] - t_rc[k_of])
     out = pwm[k_of] * (1.0 - frac)[:, None] + pwm[k_of + 1] * frac[:, None]
+    linear = out.copy()
+    nearest = pwm[np.where(frac < 0.5, k_of, k_of + 1)]
     if n < 2 * WINDOW or not sets:
-        return Reconstruction(grid, out, 0.0, {})
+        return Reconstruction(grid, out, 0.0, {}, nearest)
     at_rc = {s.name: held(t_rc, s.t, s.values, loop) for s in sets}
     at_grid = {s.name: held(grid, s.t, s.values, loop) for s in sets}
     used: dict[str, int] = {}
+    done = np.zeros(grid.size, dtype=bool)
     starts = np.searchsorted(k_of, np.arange(n - 1), side="left")
     ends = np.searchsorted(k_of, np.arange(n - 1), side="right")
     for k in range(n - 1):
@@ -128,8 +148,9 @@ def reconstruct(t_rc: np.ndarray, pwm: np.ndarray, sets: list[ControllerSet], lo
             continue
         c_lin = at_rc[name][k] * (1.0 - frac[g])[:, None] + at_rc[name][k + 1] * frac[g][:, None]
         out[g] += (c - c_lin) @ b
+        done[g] = True
         used[name] = used.get(name, 0) + 1
-    return Reconstruction(grid, out, sum(used.values()) / (n - 1), used)
+    return Reconstruction(grid, out, sum(used.values()) / (n - 1), used, np.where(done[:, None], linear, nearest))
 
 
 def check(t_rc: np.ndarray, pwm: np.ndarray, sets: list[ControllerSet], loop: float) -> tuple[float, float]:

@@ -257,6 +257,8 @@ def run(cfg: Config) -> Result:
                 link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
                 state_ref[0] = link.state
                 _arm_and_fly(link, session, items, cfg)
+                if ap is not None:
+                    _wait_log_written(work, ap.alive)
             except (LinkError, SessionError, SitlError) as e:
                 error = _why(e, ap, session)
             flight_wall = time.monotonic() - (session.started_wall or t0)
@@ -325,6 +327,27 @@ def write_rows(rows: np.ndarray, path: Path) -> None:
     for j, c in enumerate(RECORD_COLUMNS):
         arr[c] = rows[:, j]
     write_result(arr, path)
+
+
+LOG_SETTLED = 1.0     # s of wall time the log file must keep its size to be written out
+LOG_DRAIN_LIMIT = 60.0
+
+
+def _wait_log_written(work: Path, alive) -> None:  # alive: () -> bool
+    """After the flight, until ArduPilot has written its log out: its file writer drains its buffer
+    (LOG_FILE_BUFSIZE) in real time while the simulation may have run several times faster; the newest
+    logs/*.BIN keeps its size for LOG_SETTLED s (at most LOG_DRAIN_LIMIT s)."""
+    logs = work / "logs"
+    t_end = time.monotonic() + LOG_DRAIN_LIMIT
+    last, since = -1, time.monotonic()
+    while time.monotonic() < t_end and alive():
+        files = sorted(logs.glob("*.BIN"), key=lambda q: q.stat().st_mtime) if logs.is_dir() else []
+        size = files[-1].stat().st_size if files else 0
+        if size != last:
+            last, since = size, time.monotonic()
+        elif time.monotonic() - since >= LOG_SETTLED:
+            return
+        time.sleep(0.1)
 
 
 def _keep_log(work: Path, dest: Path) -> Path | None:
