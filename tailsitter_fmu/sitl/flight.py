@@ -235,6 +235,7 @@ def run(cfg: Config) -> Result:
     error: str | None = None
     log: Path | None = None
     flight_wall = math.nan
+    flight_end: float | None = None
     monitor: _Monitor | None = None
     bridge_status: Status | None = None
     try:
@@ -257,11 +258,14 @@ def run(cfg: Config) -> Result:
                 link = Link(tcp, lambda: session.t, alive, connect_timeout=cfg.startup_timeout, guard=session.guard)
                 state_ref[0] = link.state
                 _arm_and_fly(link, session, items, cfg)
+                flight_end = session.t
+                flight_wall = time.monotonic() - (session.started_wall or t0)
                 if ap is not None:
                     _wait_log_written(work, ap.alive)
             except (LinkError, SessionError, SitlError) as e:
                 error = _why(e, ap, session)
-            flight_wall = time.monotonic() - (session.started_wall or t0)
+            if flight_end is None:
+                flight_wall = time.monotonic() - (session.started_wall or t0)
         else:
             say("serving: connect your ground station to tcp:127.0.0.1:%d (ArduPilot waits for it); Ctrl-C ends"
                 % tcp if not cfg.attach else f"serving ArduPilot's JSON packets on udp:{udp}; Ctrl-C ends")
@@ -296,6 +300,8 @@ def run(cfg: Config) -> Result:
             bridge.close()
         u.close()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
+        if flight_end is not None and len(rows):
+            rows = rows[rows[:, 0] <= flight_end + 1e-9]     # not the wait for ArduPilot's log to be written
         if cfg.out is not None and ap is not None:
             log = _keep_log(work, cfg.out.with_suffix(".bin"))
         shutil.rmtree(work, ignore_errors=True)
