@@ -79,9 +79,13 @@ def fit_kind(kind: str, r: np.ndarray, mu: np.ndarray, leverage: np.ndarray | No
     r2 = (r * r / (1.0 - h))[used]
     m2 = np.maximum(np.abs(mu[used]), floor) ** 2
     n = r2.size
+    if kind not in KINDS:
+        raise ValueError(f"unknown noise model {kind!r} (one of {', '.join(KINDS)})")
+    if not np.any(r2 > 0.0):       # an exact fit (noise-free data): no noise to size; the caller floors sigma
+        return NoiseModel(kind, 0.0, 0.0, math.nan, math.nan, 0.0, n, floor)
     # in units of the residuals' mean square and the loads' (the scoring's weights 1 / v^2 would under-
     # or overflow for round-off residuals)
-    c = float(np.mean(r2)) or 1.0
+    c = float(np.mean(r2))
     mm = float(np.mean(m2)) or 1.0
     r2n, m2n = r2 / c, m2 / mm
     tiny = 1e-300
