@@ -137,3 +137,18 @@ def test_a_log_s_commands_through_the_actuator_model() -> None:
     w = 2.0 * math.pi * 3.0
     late = t > 0.2
     assert np.max(np.abs(x[late, 3])) == pytest.approx(0.02 / math.hypot(1.0, w * tau_d), rel=2e-3)
+
+
+def test_a_gap_in_the_samples_is_marked_not_interpolated_over() -> None:
+    """Messages a log dropped (DSF.Dp): a step of 60 ms in 3.3 ms ones is a gap; the grid points inside it
+    (and within the IMU's delay of its end) are log_gap 1, the others 0 (the SITL jitter of 4.165 ms is
+    no gap); a reader's own log_gap column is kept too."""
+    t = _jittered(600)
+    t = np.concatenate([t[:300], t[300:] + 0.060])                 # 60 ms without a sample after t[299]
+    cols = {"time": t, "p": np.sin(t), "log_gap": np.where(np.abs(t - t[100]) < 1e-9, 1.0, 0.0)}
+    out = resample(cols, 300.0, {"p": 0.0113})
+    g = out["time"]
+    inside = (g > t[299] - 0.0113) & (g < t[300])
+    np.testing.assert_array_equal(out["log_gap"] > 0.0, inside | (np.abs(g - t[100]) < 1.0 / 300.0))
+    assert inside.sum() >= 20 and any("1 gaps in the samples" in n for n in out.notes), out.notes
+    assert "log_gap" not in resample({"time": _jittered(600), "p": np.zeros(600)}, 300.0)
