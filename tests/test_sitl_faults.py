@@ -136,11 +136,11 @@ def test_an_ardupilot_that_dies_is_reported_with_its_repeated_lines_once(tmp_pat
 
 
 def test_repeated_lines_collapse_in_order_with_their_count() -> None:
-    from tailsitter_fmu.sitl.ardupilot import collapse_repeats
+    from tailsitter_fmu.sitl.console import collapse
 
-    assert collapse_repeats([]) == []
-    assert collapse_repeats(["a", "a", "b", "a", "c", "c", "c"]) == ["a (2 times)", "b", "a", "c (3 times)"]
-    assert collapse_repeats(["x"] * 8) == ["x (8 times)"]
+    assert collapse([]) == []
+    assert collapse(["a", "a", "b", "a", "c", "c", "c"]) == ["a (2 times)", "b", "a", "c (3 times)"]
+    assert collapse(["x"] * 8) == ["x (8 times)"]
 
 
 @pytest.mark.parametrize("ignore_term", [False, True])

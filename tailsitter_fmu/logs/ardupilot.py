@@ -9,12 +9,17 @@ Sources (ArduPlane 4.5 message names):
 - body rates and specific force ``IMU`` instance 0 (``GyrX..Z`` rad/s, ``AccX..Z`` m/s2, body axes);
 - airspeed ``ARSP`` instance 0 (optional: a log without it has no ``airspeed`` column);
 - servo outputs ``RCOU`` ``C1..C14`` (PWM, us) through the SITL bridge's mixer
-  (tailsitter_fmu/sitl/mixer.py) to ``omega1 omega2 delta1 delta2``;
+  (tailsitter_fmu/sitl/mixer.py) to ``omega1 omega2 delta1 delta2``; RCOU comes at 25 Hz, and between
+  its samples the outputs are reconstructed at the loop rate from the rate controllers' outputs the log
+  holds at the loop rate (``RATE``, ``TSIT``, ``PIDR``, ``PIDP``: logs/servo_rate.py), linear elsewhere;
 - ``MODE`` (the flight mode number, column ``mode``), ``STAT`` (``Armed``, ``isFlying``, ``Stage``)
   and, for a tail sitter (``Q_TAILSIT_ENABLE`` > 0), ``QTUN`` (``Trn``: the transition state,
   ``Ast``: assisted flight) and ``CMD`` (the mission item flown) for the ``phase`` column (:func:`phases`).
 
-``time`` is ArduPilot's ``TimeUS`` in seconds: the autopilot's clock since its boot.
+``time`` is ArduPilot's ``TimeUS`` in seconds: the autopilot's clock since its boot.  ``log_gap`` (present
+when there are any) is 1 inside a gap of the IMU, XKQ, XKF1 or RCOU samples: messages the log dropped
+when it could not keep up (DSF.Dp), which no interpolation recovers.  ``omega1_alt .. delta2_alt``: the
+actuators another way the log allows between the RCOU samples (servo_rate.Reconstruction.alternative).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import numpy as np
 from ..flight.phases import CODES
 from .common import FloatArray, LogError, LogInfo, Series, assemble, hold, median_rate
 from .dataflash import DataFlash
+from .servo_rate import ControllerSet, check, reconstruct
 
 # ArduPlane's flight modes (mode number -> phase code; None: the phase follows the autopilot's flight
 # stage, STAT.Stage).  Modes not listed are refused by name.
@@ -213,13 +219,23 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
 
         rcou = _need(log, "RCOU", "the servo outputs")
         k = sum(1 for i in range(1, MAX_SERVOS + 1) if f"C{i}" in rcou)
-        pwm = np.stack([np.asarray(rcou[f"C{i}"], dtype=float) for i in range(1, k + 1)], axis=-1)
-        t_rc = _seconds(rcou["TimeUS"])
+        t_rc, first = np.unique(_seconds(rcou["TimeUS"]), return_index=True)
+        pwm = np.stack([np.asarray(rcou[f"C{i}"], dtype=float)[first] for i in range(1, k + 1)], axis=-1)
         try:
-            u = mixer.inputs(pwm)
+            mixer.inputs(pwm)               # the logged samples themselves, refused by name
         except MixerError as e:
             raise LogError(f"{p}: RCOU at t = {_mixer_time(e, t_rc)}: {e}") from None
-        act = Series("RCOU", t_rc, {n: u[:, i] for i, n in enumerate(("omega1", "omega2", "delta1", "delta2"))})
+        params = _params(log)
+        loop = 1.0 / median_rate(t_imu)
+        sets = _controller_sets(log)
+        rec = reconstruct(t_rc, pwm, sets, t_imu, loop)
+        lo, hi = _servo_range(params, pwm)
+        u = mixer.inputs(np.clip(rec.pwm, lo, hi))
+        alt = mixer.inputs(np.clip(rec.alternative, lo, hi))
+        check_us = check(t_rc, pwm, sets, loop) if rec.share > 0.0 else (float("nan"), float("nan"))
+        names = ("omega1", "omega2", "delta1", "delta2")
+        act = Series("RCOU", rec.t, {n: u[:, i] for i, n in enumerate(names)}
+                     | {f"{n}_alt": alt[:, i] for i, n in enumerate(names)})
 
         continuous = {"rates": rates, "nav": nav, "act": act}
         arsp = log.table("ARSP")
@@ -234,7 +250,6 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
                     "stat": Series("STAT", _seconds(stat["TimeUS"]), {"armed": stat["Armed"], "_flying": stat["isFlying"],
                                                                       "_stage": stat["Stage"]})}
         qtun = log.table("QTUN")
-        params = _params(log)
         tailsitter = params.get("Q_TAILSIT_ENABLE", 0.0) > 0.0
         if tailsitter and qtun is not None and "Trn" in qtun and "Ast" in qtun:
             discrete["qtun"] = Series("QTUN", _seconds(qtun["TimeUS"]), {"_trn": qtun["Trn"], "_ast": qtun["Ast"]})
@@ -242,9 +257,66 @@ def read_bin(path: str | Path, mixer) -> tuple[dict[str, FloatArray], LogInfo]: 
         if item is not None:
             discrete["item"] = item
         cols = assemble(p, t_imu, att, continuous, discrete)
+        gap = _gaps(cols["time"], [Series(f"IMU {IMU_INSTANCE}", t_imu), att, nav, Series("RCOU", t_rc)])
+        if gap.any():
+            cols["log_gap"] = gap.astype(float)
         cols["phase"] = phases(cols["mode"], cols["armed"], cols.pop("_flying"), cols.pop("_stage"),
                                cols.pop("_trn", None), cols.pop("_ast", None), p, cols.pop("_item", None)).astype(float)
-        return cols, LogInfo("bin", params, lowpass(params), median_rate(t_rc))
+        return cols, LogInfo("bin", params, lowpass(params), median_rate(t_rc), rec.share,
+                             tuple(sorted(rec.used)), check_us, 1.0 / loop)
+
+
+GAP_STEPS = 3.0      # a source's step this many times its median one: messages the log dropped
+
+
+def _gaps(t: FloatArray, sources: list[Series]) -> np.ndarray:
+    """(n,) bool: the times t inside a gap of any of ``sources`` (a step longer than GAP_STEPS times its
+    median: the log dropped its messages there; an identification leaves those samples out)."""
+    out = np.zeros(t.size, dtype=bool)
+    for s in sources:
+        dt = np.diff(s.t)
+        if dt.size == 0:
+            continue
+        for i in np.flatnonzero(dt > GAP_STEPS * np.median(dt)):
+            out |= (t > s.t[i]) & (t < s.t[i + 1])
+    return out
+
+
+def _controller_sets(log: DataFlash) -> list[ControllerSet]:
+    """The rate controllers' outputs the log holds (servo_rate.py): the VTOL controller's RATE (ROut,
+    POut and YOut times the tail sitter's gain scaling TSIT.Ss, AOut) and the fixed-wing PIDR, PIDP
+    (P + I + D + FF + DFF)."""
+    sets = []
+    rate = log.table("RATE")
+    if rate is not None and rate["TimeUS"].size > 2:
+        t, i = np.unique(_seconds(rate["TimeUS"]), return_index=True)
+        ss = np.ones(t.size)
+        tsit = log.table("TSIT")
+        if tsit is not None and tsit["TimeUS"].size > 1 and "Ss" in tsit:
+            ts, j = np.unique(_seconds(tsit["TimeUS"]), return_index=True)
+            ss = np.interp(t, ts, np.asarray(tsit["Ss"], dtype=float)[j])
+        v = {c: np.asarray(rate[c], dtype=float)[i] for c in ("ROut", "POut", "YOut", "AOut")}
+        sets.append(ControllerSet("RATE", t, np.stack([v["ROut"], v["POut"] * ss, v["YOut"] * ss, v["AOut"]],
+                                                      axis=1)))
+    pid = [log.table(n) for n in ("PIDR", "PIDP")]
+    if all(x is not None and x["TimeUS"].size > 2 for x in pid):
+        parts = []
+        for x in pid:
+            t, i = np.unique(_seconds(x["TimeUS"]), return_index=True)
+            total = sum(np.asarray(x[c], dtype=float)[i] for c in ("P", "I", "D", "FF", "DFF") if c in x)
+            parts.append((t, total))
+        t0 = parts[0][0]
+        sets.append(ControllerSet("PIDR, PIDP", t0, np.stack([parts[0][1], hold(t0, *parts[1])], axis=1)))
+    return sets
+
+
+def _servo_range(params: dict[str, float], pwm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each servo's PWM range: SERVOn_MIN .. SERVOn_MAX as the log's parameters say, else the range of its
+    logged samples (a reconstruction never leaves what the autopilot can output)."""
+    k = pwm.shape[1]
+    lo = np.array([params.get(f"SERVO{i + 1}_MIN", np.min(pwm[:, i])) for i in range(k)])
+    hi = np.array([params.get(f"SERVO{i + 1}_MAX", np.max(pwm[:, i])) for i in range(k)])
+    return np.minimum(lo, pwm.min(axis=0)), np.maximum(hi, pwm.max(axis=0))
 
 
 def _mixer_time(e: Exception, t: FloatArray) -> str:

@@ -6,6 +6,7 @@ read on SERIAL1 while a ground station of the user's keeps SERIAL0."""
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,6 +22,8 @@ from .session import Session
 
 DEFAULT_PARM = "mavion.parm"
 MONITOR_PORT_OFFSET = 2   # SERIAL1 of SITL (tcp 5762 + 10 N): MAVLink, free while a ground station has SERIAL0
+LOG_SETTLED = 1.0         # s of wall time the log file must keep its size to be written out
+LOG_DRAIN_LIMIT = 60.0    # s of wall time at most for that
 
 
 class Ardupilot:
@@ -96,6 +99,23 @@ class Ardupilot:
         monitor = _Monitor(tcp + MONITOR_PORT_OFFSET, session, self._alive())
         monitor.start()
         return _MonitorLink(monitor), monitor.stop  # type: ignore[return-value]
+
+    def finish_log(self, work: Path) -> None:
+        """After the flight, until ArduPilot has written its log out: its file writer drains its buffer
+        (LOG_FILE_BUFSIZE) in real time while the simulation may have run several times faster; the newest
+        logs/*.BIN keeps its size for LOG_SETTLED s (at most LOG_DRAIN_LIMIT s)."""
+        alive = self.process.alive if self.process is not None else (lambda: False)
+        logs = work / "logs"
+        t_end = time.monotonic() + LOG_DRAIN_LIMIT
+        last, since = -1, time.monotonic()
+        while time.monotonic() < t_end and alive():
+            files = sorted(logs.glob("*.BIN")) if logs.is_dir() else []
+            size = files[-1].stat().st_size if files else 0
+            if size != last:
+                last, since = size, time.monotonic()
+            elif time.monotonic() - since >= LOG_SETTLED:
+                return
+            time.sleep(0.1)
 
     def keep_log(self, work: Path, dest: Path) -> Path | None:
         """ArduPilot's newest DataFlash log of the run (logs/*.BIN) copied to ``dest`` atomically."""

@@ -71,6 +71,7 @@ class Autopilot(Protocol):
     def connect(self, cfg: Config, session: Session) -> Link: ...
     def fly(self, link: Link, session: Session, items: list, cfg: Config) -> None: ...   # until it flies the mission
     def serve(self, cfg: Config, session: Session) -> tuple[Link | None, Callable[[], None]]: ...  # without a mission
+    def finish_log(self, work: Path) -> None: ...                                 # after the flight, still running
     def keep_log(self, work: Path, dest: Path) -> Path | None: ...
 
 
@@ -193,6 +194,7 @@ def run(cfg: Config) -> Result:
     core: affinity.Claim | None = None
     cpu: int | None = None
     interrupted = False
+    flight_end: float | None = None
     try:
         every = max(1, int(round(ap.frame_rate / cfg.record_rate)))
         bridge = ap.open_bridge(cfg, u, mixer, start, every)
@@ -217,9 +219,13 @@ def run(cfg: Config) -> Result:
                 state_ref[0] = link.state
                 ap.fly(link, session, items, cfg)
                 fly_to_disarm(link, session, cfg)
+                flight_end = session.t
+                flight_wall = time.monotonic() - (session.started_wall or t0)
+                ap.finish_log(work)   # (ArduPilot writes its log out in real time)
             except (LinkError, SessionError, SitlError) as e:
                 error = _why(e, ap, session)
-            flight_wall = time.monotonic() - (session.started_wall or t0)
+            if flight_end is None:
+                flight_wall = time.monotonic() - (session.started_wall or t0)
         else:
             link, stop_serving = ap.serve(cfg, session)
             alive = ap.process.alive if ap.process is not None else (lambda: True)
@@ -252,6 +258,8 @@ def run(cfg: Config) -> Result:
         if core is not None:
             core.release()
         rows = session.rows() if session is not None else np.zeros((0, len(RECORD_COLUMNS)))
+        if flight_end is not None and len(rows):
+            rows = rows[rows[:, 0] <= flight_end + 1e-9]     # not the wait for the autopilot's log
         log_dest = cfg.out.with_suffix(ap.log_suffix) if cfg.out is not None else cfg.log
         if log_dest is not None and ap.process is not None:
             log = ap.keep_log(work, log_dest)

@@ -173,6 +173,9 @@ class Px4Autopilot:
         session.set_state(link.state)
         return link, lambda: None
 
+    def finish_log(self, work: Path) -> None:
+        """Nothing to wait for: PX4's logger writes its ULog out as it stops (px4-shutdown)."""
+
     def keep_log(self, work: Path, dest: Path) -> Path | None:
         """PX4's newest ULog of the run (rootfs/log/<date>/<time>.ulg) copied to ``dest`` atomically."""
         logs = list((work / "rootfs" / "log").rglob("*.ulg")) if (work / "rootfs" / "log").is_dir() else []
