@@ -193,3 +193,53 @@ def test_the_sitl_kind_runs_one_autopilot_per_core_by_default() -> None:
     n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     assert SitlKind().default_workers == n
     assert np.isfinite(n)
+
+
+def test_the_campaign_summary_counts_bins_and_ranks_the_worst_flights(tmp_path: Path) -> None:
+    """campaign.md and campaign.png from known records: the overall rate and its Wilson interval, the rate in
+    each bin of a varied quantity (k/n and the interval of rates.wilson_interval), the worst flights ranked
+    failed > crashed > not upright > farthest, each with the files and the command that fly it again."""
+    from tailsitter_fmu.studies.rates import wilson_interval
+    from tailsitter_fmu.studies.sitl_report import REPORT_MD, REPORT_PNG, write_report
+    from tailsitter_fmu.studies.sweep import RunRecord
+
+    study = load_study(write(tmp_path, """
+        [study]
+        name = "r"
+        kind = "sitl"
+        [sitl]
+        autopilot = "ardupilot"
+        [sitl.wind]
+        speed = 3.0
+        [vary."wind.from_deg"]
+        grid = [0.0, 90.0, 180.0, 270.0]
+        [vary.replicate]
+        grid = [0, 1, 2]
+        """))
+    plan = study.plan()
+    recs = []
+    for r in plan:
+        d, rep = r.values["wind.from_deg"], r.values["replicate"]
+        ok = not (d == 270.0 and rep > 0)            # 270 deg: 1 of 3 lands
+        f = {"success": float(ok), "crashed": float(not ok and rep == 1), "touchdown_distance": 0.1 + d / 1000,
+             "touchdown_n": 0.05, "touchdown_e": -0.05}
+        status = "failed" if (d == 180.0 and rep == 2) else "ok"
+        recs.append(RunRecord(r.id, r.index, status, r.values, {} if status == "failed" else f,
+                              "ArduPilot stopped" if status == "failed" else None,
+                              note=None if ok else ("crashed at t = 1.0 s in landing: it hit" if rep == 1 else
+                                                    "not upright at the end: 40 deg from vertical")))
+    files = write_report(study, tmp_path, recs)
+    md = (tmp_path / REPORT_MD).read_text()
+    k, n = 9, 12                                       # 3 + 3 + 2 (one failed) + 1 (two of 270 deg do not)
+    lo, hi = wilson_interval(k, n)
+    assert f"success rate {k}/{n} = {k / n:.3g} (95 % Wilson interval {lo:.3g} to {hi:.3g})" in md
+    lo, hi = wilson_interval(1, 3)
+    assert f"270: 1/3 = 0.33 [{lo:.2f}, {hi:.2f}]" in md and "0: 3/3 = 1.00" in md
+    lines = [ln.strip() for ln in md.splitlines()]
+    head = lines.index("the worst flights (3 not a success):")
+    ranked = [ln.split(":", 1)[1] for ln in lines[head + 1:] if "(wind.from_deg" in ln]
+    assert "failed: ArduPilot stopped" in ranked[0] and "crashed" in ranked[1] and "not upright" in ranked[2]
+    worst_id = next(r.id for r in recs if r.status == "failed")
+    cmd = (tmp_path / "runs" / f"{worst_id}.command").read_text()
+    assert "--settings" in cmd and "from_deg = 180.0" in (tmp_path / "runs" / f"{worst_id}.toml").read_text()
+    assert files["campaign_png"] == tmp_path / REPORT_PNG and (tmp_path / REPORT_PNG).stat().st_size > 10_000
