@@ -29,13 +29,14 @@ _CLAIMS: dict[int, object] = {}
 
 def px4_instance(k: int = 0) -> int:
     """This process's PX4 SITL instance number ``k``, claimed machine-wide (sitl/instances.py), held until
-    the process ends."""
+    the process ends: from 11 up, where PX4's start script sends its onboard link to 14549 and the bridge's
+    link must speak first for PX4 to answer it (sitl/px4.py), so that every PX4 test flies that way."""
     if k not in _CLAIMS:
         from tailsitter_fmu.sitl.instances import claim
         from tailsitter_fmu.sitl.px4 import MAX_INSTANCE, bound_ports
 
         held = {c.number for c in _CLAIMS.values()}   # type: ignore[attr-defined]
-        _CLAIMS[k] = claim("px4", bound_ports, first=1, last=MAX_INSTANCE, avoid=held)
+        _CLAIMS[k] = claim("px4", bound_ports, first=11, last=MAX_INSTANCE, avoid=held)
     return _CLAIMS[k].number   # type: ignore[attr-defined]
 
 

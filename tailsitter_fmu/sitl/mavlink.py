@@ -183,6 +183,8 @@ class Link:
             self._fold(m)
 
     def _fold(self, m) -> None:
+        if m.get_srcSystem() != self.dialect.system:   # (UDP: another autopilot's or a ground station's)
+            return
         kind = m.get_type()
         s = self.state
         with self._cond:
