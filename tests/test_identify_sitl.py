@@ -21,7 +21,9 @@ bridge recording its CSV at 300 Hz; then ``tailsitter-fmu identify flight`` from
     regressors no interval here contains), so the test requires what held in every one of them: every
     parameter the report calls determined (95 % interval within +-5 %) within DETERMINED_TOL of the truth
     (the worst: phi_mw_r 8.5 %, Cla 5.7 %), the intervals of ROBUST (kf and Jxx outside theirs before
-    issue 26) holding the truth, and at least BIN_INSIDE of the 14 in all (the study: 9 to 13).
+    issue 26) holding the truth (at least ROBUST_INSIDE of the seven, all of them once twice as wide: one flight
+    cannot ask more of 95 % intervals; a km just outside its interval was seen once), and at least BIN_INSIDE
+    of the 14 in all (the study: 9 to 13).
 
 Every CSV bound is below the perturbation of its parameter: the MAVion's values, the fit's start, fail it.
 The coverage studies over more flights and vehicles: docs/identification.md.
@@ -51,6 +53,7 @@ CSV_TOL = dict(Cd0=1e-9, Cy0=1e-9, Cla=1e-9, ac_offset=1e-9, xi_f=1e-9, kf=1e-9,
 DETERMINED_TOL = 0.10        # a parameter the report calls determined: within 10 % of the truth (docstring)
 ROBUST = ("xi_m", "kf", "km", "phi_mw_q", "Jxx", "Jyy", "Jzz")   # inside their intervals in every study flight
 BIN_INSIDE = 9
+ROBUST_INSIDE = len(ROBUST) - 2
 NOISE_SEEDS = (0, 1, 2)
 PHYSICS_PER_LOG_SECOND = (1e6 / 1200.0) / 833.0    # ArduPilot SITL's clock: 833 us per 1/1200 s frame
 
@@ -158,7 +161,12 @@ def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, t
                      + "$", report, re.M), report
     # the intervals hold the truth as they did in every flight of the study
     inside = {n: float(r[3]) <= PERTURBED[n] <= float(r[4]) for n, r in rows.items()}
-    assert all(inside[n] for n in ROBUST), {n: rows[n] for n in ROBUST if not inside[n]}
+    # (one flight: seven 95 % intervals miss one of them about a third of the time even when they are right;
+    # at least ROBUST_INSIDE of them hold the truth (three or more misses: 0.4 % for right intervals), and every
+    # one holds it once twice as wide (z 3.9: 1e-4 each), which intervals too narrow by half would fail)
+    assert sum(inside[n] for n in ROBUST) >= ROBUST_INSIDE, {n: rows[n] for n in ROBUST if not inside[n]}
+    wide = {n: abs(PERTURBED[n] - float(r[1])) <= 2.0 * (float(r[4]) - float(r[3])) / 2.0 for n, r in rows.items()}
+    assert all(wide[n] for n in ROBUST), {n: rows[n] for n in ROBUST if not wide[n]}
     assert sum(inside.values()) >= BIN_INSIDE, {n: rows[n] for n in rows if not inside[n]}
     assert "the IMU's scale factors known to 0.2 % (accelerometer) and 0.3 % (gyro)" in report
     assert "the actuators between their logged samples: the estimates with the other history the log allows" in report

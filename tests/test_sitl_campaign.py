@@ -131,8 +131,10 @@ def test_two_flights_side_by_side_never_share_an_instance_or_a_core(fmu_path: Pa
     assert max(a0, b0) < min(a1, b1)                                     # they did fly at the same time
     assert a.figures["success"] == b.figures["success"] == 1.0, (a.note, b.note)
     assert a.figures["instance"] != b.figures["instance"]
-    if len(os.sched_getaffinity(0)) >= 2:
-        assert a.figures["cpu"] != b.figures["cpu"] and min(a.figures["cpu"], b.figures["cpu"]) >= 0
+    # a core each, or none for one of them when every other core was claimed (machine-wide: another flight of
+    # the suite, or of another checkout, beside these two); never the same one
+    cores = [c for c in (a.figures["cpu"], b.figures["cpu"]) if c >= 0]
+    assert len(cores) == len(set(cores)), (a.figures["cpu"], b.figures["cpu"])
 
 
 def _ours(tag: str) -> list[int]:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -195,11 +196,12 @@ def run(cfg: Config) -> Result:
     cpu: int | None = None
     interrupted = False
     flight_end: float | None = None
+    cut = _Cut()
     try:
         every = max(1, int(round(ap.frame_rate / cfg.record_rate)))
         bridge = ap.open_bridge(cfg, u, mixer, start, every)
         state_ref: list[VehicleState | None] = [None]
-        session = Session(bridge, lambda: state_ref[0], cfg.on_rows, packet_timeout=cfg.packet_timeout,
+        session = Session(bridge, lambda: state_ref[0], cut.feed(cfg.on_rows), packet_timeout=cfg.packet_timeout,
                           first_packet_timeout=cfg.startup_timeout, commands=commands, who=ap.name,
                           waits_for=ap.waits_for, idle_reason=lambda t: ap.idle_reason(bridge, t))
         if not cfg.attach:
@@ -219,7 +221,7 @@ def run(cfg: Config) -> Result:
                 state_ref[0] = link.state
                 ap.fly(link, session, items, cfg)
                 fly_to_disarm(link, session, cfg)
-                flight_end = session.t
+                flight_end = cut.at(lambda: session.t)   # (the live view gets what the CSV keeps)
                 flight_wall = time.monotonic() - (session.started_wall or t0)
                 ap.finish_log(work)   # (ArduPilot writes its log out in real time)
             except (LinkError, SessionError, SitlError) as e:
@@ -275,6 +277,31 @@ def run(cfg: Config) -> Result:
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
     return Result(rows, summary, log, texts, wall, error, bridge_status, cpu, interrupted)
+
+
+class _Cut:
+    """The flight's end for the rows passed on while it flies (the live view): after :meth:`at`, rows past
+    that time (the autopilot still served while it writes its log) are not passed on, as the CSV drops them."""
+
+    def __init__(self) -> None:
+        self.t = math.inf
+        self._lock = threading.Lock()
+
+    def at(self, now: Callable[[], float]) -> float:
+        with self._lock:   # (rows being passed on finish first: the time read after them covers them)
+            self.t = now()
+            return self.t
+
+    def feed(self, on_rows: Callable[[np.ndarray], None] | None) -> Callable[[np.ndarray], None] | None:
+        if on_rows is None:
+            return None
+
+        def passed_on(rows: np.ndarray) -> None:
+            with self._lock:
+                kept = rows[rows[:, 0] <= self.t + 1e-9]
+                if len(kept):
+                    on_rows(kept)
+        return passed_on
 
 
 def _died_badly(proc: Process) -> bool:
