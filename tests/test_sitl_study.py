@@ -142,7 +142,9 @@ def test_a_mission_and_base_files_of_the_user_travel_inside_the_study(tmp_path: 
 
 
 BAD = [
-    ("[sitl]\nautopilot = \"px4\"\n", ("sitl.autopilot", "not wired to campaigns yet")),
+    ("[sitl]\nautopilot = \"px44\"\n", ("sitl.autopilot", "did you mean 'px4'")),
+    ("[sitl]\npx4 = \"/opt/px4\"\n", ("sitl.px4", "is PX4's build, and this study flies ArduPilot")),
+    ("[sitl.sensors]\nseed = 3\n", ("sitl.sensors", "is for autopilot = \"px4\"")),
     ("[sitl]\nautopilot = \"ardupilott\"\n", ("sitl.autopilot", "did you mean 'ardupilot'")),
     ("[sitl]\nmision = \"circuit\"\n", ("sitl.mision", "did you mean 'mission'")),
     ("[sitl]\nmission = \"nope.waypoints\"\n", ("sitl.mission", "no such waypoint file")),

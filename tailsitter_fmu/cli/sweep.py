@@ -33,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--retry-failed", action="store_true", help="also redo the runs the journal has as failed")
     p.add_argument("--keep-trajectories", action="store_true",
                    help="save each run's trajectory as DIR/runs/<id>.csv (fmu and scenario kinds; sitl: every "
-                        "flight's CSV and ArduPilot's log, not only the failures')")
+                        "flight's CSV and the autopilot's log, not only the failures')")
     p.add_argument("--limit", type=int, metavar="N", help="run at most N of the pending runs")
     p.add_argument("--dry-run", action="store_true", help="validate and print the plan; run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

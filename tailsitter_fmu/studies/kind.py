@@ -59,6 +59,11 @@ class Kind:
         such as a sitl study's autopilot parameters ``ap.NAME``)?"""
         return False
 
+    def refuses_input(self, spec: Any, name: str) -> str | None:
+        """Why the setting ``name`` (one of :meth:`inputs` or :meth:`accepts`) cannot be varied here (None: it
+        can), e.g. an autopilot parameter the autopilot's build does not have."""
+        return None
+
     def base_value(self, spec: Any, name: str) -> float | None:
         """The nominal value of an open name of :meth:`accepts` (None: unknown, so no relative variation)."""
         return None

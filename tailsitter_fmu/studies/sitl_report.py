@@ -97,9 +97,10 @@ def report_lines(study, records: Sequence, out_dir: Path | None = None, n_worst:
             desc = ", ".join(f"{k} = {v:.6g}" for k, v in r.values.items())
             lines.append(f"  {r.id} ({desc or 'nothing varied'}): {_why(r)}")
             if (runs / f"{r.id}.csv").exists():
+                logs = [(w, runs / f"{r.id}{x}") for w, x in (("ArduPilot", ".bin"), ("PX4", ".ulg"))
+                        if (runs / f"{r.id}{x}").exists()]
                 lines.append(f"    replay:    python -m viewer {runs / (r.id + '.csv')}"
-                             + (f"   (ArduPilot's log: {runs / (r.id + '.bin')})" if (runs / f'{r.id}.bin').exists()
-                                else ""))
+                             + "".join(f"   ({w}'s log: {f})" for w, f in logs))
             cmd = runs / f"{r.id}.command"
             if cmd.exists():
                 lines.append(f"    fly again: {cmd.read_text(encoding='utf-8').strip()}")

@@ -273,7 +273,9 @@ class Study:
         """
         comp = dataclasses.asdict(self.computation) if dataclasses.is_dataclass(self.computation) else self.computation
         if isinstance(comp, dict):
-            comp = {k: v for k, v in comp.items() if k != "base_dir"}
+            late = getattr(type(self.computation), "FINGERPRINT_DEFAULTS", {})   # fields that joined later, at
+            comp = {k: v for k, v in comp.items() if k != "base_dir"              # their defaults: a campaign of
+                    and not (k in late and v == late[k])}                         # before keeps its fingerprint
         text = json.dumps({"v": FORMAT_VERSION, "kind": self.kind, "computation": comp,
                            "parameters": sorted((k, float(v).hex()) for k, v in self.parameters.items()),
                            "figures": list(self.figures), "extra": extra}, sort_keys=True, default=str)
@@ -335,6 +337,9 @@ class Study:
                 options = list(PARAMETERS) + list(DERIVED) + list(inputs)
                 what = f"parameter or {self.kind} setting" if inputs else "parameter"
                 raise err(f"unknown {what} {v.name!r}{suggest(v.name, options)}", *path)
+            why = None if is_param else impl.refuses_input(self.computation, v.name)
+            if why:
+                raise err(f"{v.name!r}: {why}", *path)
             if v.name in DERIVED:
                 clash = [m for m in DERIVED[v.name].moves if m in self.varied]
                 if clash:

@@ -16,7 +16,8 @@ Results directory::
                    varied quantity; heat maps (2-D grids), lines (1-D grids)
     runs/<id>.csv  with keep_trajectories (fmu and scenario kinds): each run's trajectory in FMPy's
                    CSV layout, for ``tailsitter-viewer``; a sitl study keeps every failed flight's CSV and
-                   ArduPilot's log (runs/<id>.csv, runs/<id>.bin), and every flight's with keep_trajectories
+                   the autopilot's log (runs/<id>.csv, runs/<id>.bin or PX4's .ulg), and every flight's with
+                   keep_trajectories
     campaign.md, campaign.png  a sitl study's summary (studies/sitl_report.py)
 """
 
