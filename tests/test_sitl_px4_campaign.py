@@ -39,9 +39,11 @@ pytestmark = pytest.mark.requires_px4
 # not reproducible to the bit either: the boot runs on the wall clock until its first answer (15 to 900
 # frames, docs/sitl-px4.md), so each flight starts its mission at another moment of the sensor noise. The
 # spread measured over repeated flights of the shipped mission (docs/sitl-px4.md, "Measured": five in
-# still air, twelve in 3 m/s) is 0.3 m in the touchdown point, 0.5 m/s in touchdown speed, 0.3-20 deg of
-# lean in wind, 0.2 m/s in the circuit's airspeed; the tolerances are a few times those.
-TOLERANCE = {"touchdown_distance": 1.5, "touchdown_speed": 0.6, "touchdown_tilt_deg": 15.0, "max_vtol_drift": 2.0,
+# still air, twelve in 3 m/s) is 0.3 m in the touchdown point, 0.5 m/s in touchdown speed (0.49-0.97 m/s in
+# still air: PX4's landing descends at its limit, or slower), up to 20 deg of lean in wind, 0.2 m/s in the
+# circuit's airspeed; the tolerances are about one and a half to five times those (the touchdown speed's
+# range is itself that of the five flights).
+TOLERANCE = {"touchdown_distance": 1.5, "touchdown_speed": 0.8, "touchdown_tilt_deg": 15.0, "max_vtol_drift": 2.0,
              "min_circuit_airspeed": 1.0, "peak_height": 5.0}
 FIGURES = ["success", "touchdown_distance", "touchdown_speed", "touchdown_tilt_deg", "max_vtol_drift",
            "min_circuit_airspeed", "peak_height", "flight_time", "wall_time", "real_time_factor", "instance", "cpu"]
@@ -215,3 +217,49 @@ def figures_of(csv: Path) -> dict[str, float]:
     landing = landing_point(missions.load(data_file("circuit.plan")), home.lat, home.lon)
     res = Result(rows, summarise(rows, [], math.nan), None, [], math.nan)
     return flight_figures(res, landing, 0, None)[0]
+
+
+def test_a_flight_that_is_not_a_success_keeps_its_csv_and_ulog_and_a_refused_draw_fails_its_flight(
+        fmu_path: Path, tmp_path: Path) -> None:
+    """A mission cut short by the time limit is a completed flight that is not a success: its CSV and PX4's ULog
+    are kept (runs/<id>.csv, .ulg) and the summary points at both; a drawn autopilot parameter outside PX4's
+    range fails its flight, naming it, before PX4 starts."""
+    study = load_study(study_file(tmp_path, """
+        [study]
+        name = "{name}"
+        kind = "sitl"
+        figures = ["success", "crashed", "wall_time", "instance"]
+        [sitl]
+        autopilot = "px4"
+        time_limit = 30.0
+        """, "short"))
+    out = tmp_path / "out"
+    res = run_study(study, out, fmu=fmu_path, workers=1)
+    (r,) = res.records
+    assert r.status == "ok" and r.figures["success"] == 0.0 and r.figures["crashed"] == 0.0, (r.error, r.note)
+    assert r.note.startswith("the mission did not end within 30 s"), r.note
+    csv, ulg = out / "runs" / f"{r.id}.csv", out / "runs" / f"{r.id}.ulg"
+    from tailsitter_fmu.simulation import read_result
+
+    t = read_result(csv)["time"]
+    assert 30.0 < t[-1] - t[0] < 60.0                           # the flight up to the limit (and PX4's boot)
+    assert ulog_parameters(ulg)["MC_PITCH_P"] == pytest.approx(
+        px4_params.parse(data_file("mavion-px4.params").read_text())["MC_PITCH_P"])
+    md = (out / "campaign.md").read_text()
+    assert f"python -m viewer {csv}" in md and f"PX4's log: {ulg}" in md
+
+    drawn = load_study(study_file(tmp_path, """
+        [study]
+        name = "{name}"
+        kind = "sitl"
+        samples = 1
+        [sitl]
+        autopilot = "px4"
+        [vary."ap.MPC_THR_HOVER"]
+        dist = "uniform"
+        low = 0.9
+        high = 1.0
+        """, "drawn"))
+    res = run_study(drawn, tmp_path / "out2", fmu=fmu_path, workers=1)
+    (r,) = res.records
+    assert r.status == "failed" and "MPC_THR_HOVER" in r.error and "outside PX4's range 0.1 to 0.8" in r.error, r.error
