@@ -110,6 +110,13 @@ def test_a_px4_study_flies_the_px4_files_with_its_parameters_after_them(tmp_path
     assert px4_params.parse(out["r1.params"]) == pytest.approx(t.spec.ap, rel=1e-8)
 
 
+def test_the_example_px4_study_plans_its_flights() -> None:
+    study = load_study(ROOT / "examples" / "studies" / "mavion" / "px4_calm.toml")
+    assert study.computation.autopilot == "px4" and study.n_runs == 3 * 10
+    base = px4_params.parse(data_file("mavion-px4.params").read_text())["MC_PITCH_P"]
+    assert sorted({r.values["ap.MC_PITCH_P"] for r in study.plan()}) == pytest.approx([0.8 * base, base, 1.2 * base])
+
+
 def test_an_ardupilot_study_keeps_its_fingerprint() -> None:
     """A campaign flown before PX4 joined resumes: the new [sitl] px4 key at its default is not in the
     fingerprint (computed with the code of 209cd9c for examples/studies/mavion/calm.toml)."""
@@ -157,11 +164,8 @@ def test_a_bad_px4_study_is_refused_naming_the_key(tmp_path: Path, extra: str, e
 
 
 def test_the_sensors_table_is_px4_s(tmp_path: Path) -> None:
+    """[sitl.sensors] reaches a PX4 flight's environment (an ArduPilot study refuses it: test_sitl_study.py)."""
     p = tmp_path / "a.toml"
-    p.write_text("[study]\nname = \"a\"\nkind = \"sitl\"\n[sitl]\nautopilot = \"ardupilot\"\n[sitl.sensors]\nseed = 3\n")
-    with pytest.raises(StudyError, match="is for autopilot = \"px4\"") as e:
-        load_study(p)
-    assert e.value.key == "sitl.sensors"
     p.write_text(HEAD + "[sitl.sensors]\nseed = 3\n")
     from tailsitter_fmu.studies.sitl_kind import environment
 

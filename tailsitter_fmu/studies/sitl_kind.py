@@ -6,8 +6,8 @@ What varies, per flight: the steady wind and the turbulence (the SITL bridge's s
 parameters (the study's [parameters] and [vary], as in every kind), and any autopilot parameter
 (``"ap.NAME"``, written with the fixed ones of [sitl.ap] into an extra parameter file given to the autopilot
 after the base ones: ArduPilot's .parm, or PX4's NAME VALUE file, each name checked against the PX4 build's
-parameter metadata before anything flies).  ``replicate`` changes nothing but the run's id: the same draw flown again (a SITL flight is
-not reproducible to the bit, docs/sitl.md).
+parameter metadata before anything flies).  ``replicate`` changes nothing but the run's id: the same draw flown
+again (a SITL flight is not reproducible to the bit, docs/sitl.md).
 
 Each flight claims a SITL instance machine-wide (sitl/instances.py) and a core (sitl/affinity.py, through the
 flight's default ``cpu = "auto"``), so that flights side by side on a worker machine never share a port and
@@ -618,7 +618,11 @@ class SitlKind(Kind):
             problem = None
             if res.log is not None and spec.ap:
                 if px4:
-                    problem = check_logged(spec.ap, ulog_parameters(res.log), "PX4")
+                    try:
+                        logged = ulog_parameters(res.log)
+                    except Exception:   # noqa: BLE001 -- a ULog cut short by a fault: the flight's error says more
+                        logged = None
+                    problem = check_logged(spec.ap, logged, "PX4") if logged else None
                 else:
                     problem = check_logged(spec.ap, log_parameters(res.log))
             timed_out = bool(res.error and res.error.startswith("the mission did not end within"))

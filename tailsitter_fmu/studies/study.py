@@ -338,8 +338,8 @@ class Study:
                 what = f"parameter or {self.kind} setting" if inputs else "parameter"
                 raise err(f"unknown {what} {v.name!r}{suggest(v.name, options)}", *path)
             why = None if is_param else impl.refuses_input(self.computation, v.name)
-            if why:
-                raise err(f"{v.name!r}: {why}", *path)
+            if why:   # (the message names it)
+                raise err(why, *path)
             if v.name in DERIVED:
                 clash = [m for m in DERIVED[v.name].moves if m in self.varied]
                 if clash:
