@@ -32,9 +32,9 @@ def px4_instance(k: int = 0) -> int:
     the process ends."""
     if k not in _CLAIMS:
         from tailsitter_fmu.sitl.instances import claim
-        from tailsitter_fmu.sitl.px4 import MAX_INSTANCE, bound_ports
+        from tailsitter_fmu.sitl.px4 import MAX_INSTANCE, UNUSABLE_INSTANCES, bound_ports
 
-        held = {c.number for c in _CLAIMS.values()}   # type: ignore[attr-defined]
+        held = {c.number for c in _CLAIMS.values()} | UNUSABLE_INSTANCES   # type: ignore[attr-defined]
         _CLAIMS[k] = claim("px4", bound_ports, first=1, last=MAX_INSTANCE, avoid=held)
     return _CLAIMS[k].number   # type: ignore[attr-defined]
 

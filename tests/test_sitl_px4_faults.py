@@ -97,6 +97,7 @@ def test_bad_inputs_are_refused_before_px4_starts(tmp_path: Path, fmu_path: Path
         (["--settings", settings], "[sensors] gyro = 7 must be within 0 to 1"),
         (["--out", tmp_path / "f.ulg"], "PX4's log is written beside the CSV as f.ulg"),
         (["-I", "99"], "instance 99 must be within 0 to 40"),
+        (["-I", "10"], "instance 10 is not used: its MAVLink port 14540 + 10 is 14550, QGroundControl's"),
     ]
     inst = px4_instance(0)
     for extra, words in cases:
@@ -105,6 +106,34 @@ def test_bad_inputs_are_refused_before_px4_starts(tmp_path: Path, fmu_path: Path
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)
     assert not (tmp_path / "f.csv").exists()
     assert_nothing_left(inst)
+
+
+def test_another_systems_messages_on_the_link_s_port_are_not_taken_for_px4_s(tmp_path: Path) -> None:
+    """Every PX4 of instance > 9 sends its onboard link to 14549 until a bridge speaks to it (instance 9's
+    port), and every PX4's ground-station link to 14550: what another system says is not this PX4's state."""
+    from pymavlink.dialects.v20 import common as mav
+
+    from tailsitter_fmu.sitl.mavlink import Link
+    from tailsitter_fmu.sitl.px4 import ONBOARD_PORT, ONBOARD_REMOTE
+    from tailsitter_fmu.sitl.px4_flight import dialect
+
+    inst = px4_instance(0)
+    link = Link(ONBOARD_REMOTE + inst, lambda: 0.0, lambda: True, dialect=dialect(inst), udp=True,
+                peer=ONBOARD_PORT + inst)
+    own, other = mav.MAVLink(None, srcSystem=inst + 1, srcComponent=1), mav.MAVLink(None, srcSystem=40, srcComponent=1)
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for m, enc in ((own, own.extended_sys_state_encode(mav.MAV_VTOL_STATE_MC, mav.MAV_LANDED_STATE_ON_GROUND)),
+                           (other, other.extended_sys_state_encode(mav.MAV_VTOL_STATE_FW, mav.MAV_LANDED_STATE_IN_AIR)),
+                           (other, other.statustext_encode(mav.MAV_SEVERITY_INFO, b"another PX4")),
+                           (other, other.mission_ack_encode(255, 0, mav.MAV_MISSION_ERROR)),
+                           (own, own.heartbeat_encode(mav.MAV_TYPE_VTOL_DUOROTOR, mav.MAV_AUTOPILOT_PX4,
+                                                      0, 0, 0))):   # (last: one datagram socket keeps the order)
+                s.sendto(enc.pack(m), ("127.0.0.1", ONBOARD_REMOTE + inst))
+        link.wait(lambda st: st.heartbeats > 0, "the heartbeat", 10.0)
+        assert link.state.vtol_state == mav.MAV_VTOL_STATE_MC and link.state.texts == [] and link._mission == []
+    finally:
+        link.close()
 
 
 def test_a_port_in_use_is_refused_naming_the_instance(tmp_path: Path, fmu_path: Path) -> None:

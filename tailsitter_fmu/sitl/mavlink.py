@@ -183,11 +183,12 @@ class Link:
             self._fold(m)
 
     def _fold(self, m) -> None:
+        if m.get_srcSystem() != self.dialect.system:   # (another autopilot's, or a ground station's, on a UDP port)
+            return
         kind = m.get_type()
         s = self.state
         with self._cond:
-            if kind == "HEARTBEAT" and m.get_srcSystem() == self.dialect.system \
-                    and m.get_srcComponent() == self.dialect.component and m.type != mavlink.MAV_TYPE_GCS:
+            if kind == "HEARTBEAT" and m.get_srcComponent() == self.dialect.component and m.type != mavlink.MAV_TYPE_GCS:
                 s.heartbeats += 1
                 s.mode = m.custom_mode
                 s.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)

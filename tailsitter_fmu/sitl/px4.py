@@ -48,6 +48,10 @@ ONBOARD_PORT = 14580
 ONBOARD_REMOTE = 14540
 EXTRA_PORTS = (14280, 13030)   # PX4's payload and gimbal MAVLink links
 MAX_INSTANCE = 40              # (PX4's ports of instance N + 1 ... do not overlap another's below this)
+QGC_PORT = 14550               # where every PX4's ground-station link sends until a ground station speaks to it
+# instance 10's onboard remote port 14540 + 10 is QGC_PORT: the bridge listening there would take every PX4's
+# ground-station telemetry (and QGroundControl's port), so instance 10 is not used (docs/sitl-px4.md)
+UNUSABLE_INSTANCES = frozenset({QGC_PORT - ONBOARD_REMOTE})
 
 
 class Px4Error(RuntimeError):

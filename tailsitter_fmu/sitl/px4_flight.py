@@ -16,7 +16,7 @@ from .geomagnetic import field
 from .instances import TCP, UDP, port_free
 from .mavlink import Dialect, Link, LinkError, mavlink
 from .mixer import Mixer, load_px4_mixer
-from .px4 import MAX_INSTANCE, ONBOARD_PORT, ONBOARD_REMOTE, SIM_PORT, Build, Px4, bound_ports, find_build
+from .px4 import MAX_INSTANCE, ONBOARD_PORT, QGC_PORT, UNUSABLE_INSTANCES, ONBOARD_REMOTE, SIM_PORT, Build, Px4, bound_ports, find_build
 from .px4_bridge import Px4Bridge
 from .session import Session
 
@@ -64,6 +64,10 @@ class Px4Autopilot:
         if not 0 <= cfg.instance <= MAX_INSTANCE:
             raise SitlError(f"instance {cfg.instance} must be within 0 to {MAX_INSTANCE} (ports 4560 + N, 14540 + N, "
                             "18570 + N, ...)")
+        if cfg.instance in UNUSABLE_INSTANCES:
+            raise SitlError(f"instance {cfg.instance} is not used: its MAVLink port 14540 + {cfg.instance} is "
+                            f"{QGC_PORT}, QGroundControl's, where every PX4 sends its ground-station link; "
+                            "take another")
         files = tuple(cfg.defaults) or (data_file(DEFAULT_PARAMS),)
         try:
             self.params = px4_params.load(files)
