@@ -114,3 +114,20 @@ def test_the_phase_of_ardupilot_s_state() -> None:
         assert phase_of(s, cmds) == CODES[name]
     s.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
     assert phase_of(s, cmds) == CODES["ground"]
+
+
+def test_the_live_view_gets_no_row_after_the_flight_s_end() -> None:
+    """What the bridge steps while the autopilot shuts down (after the flight's end) is neither in the CSV
+    (flight.py) nor handed to the live view."""
+    from tailsitter_fmu.sitl.core import RECORDED
+    from tailsitter_fmu.sitl.session import Session
+
+    got: list[np.ndarray] = []
+    s = Session(object(), lambda: None, got.append)
+    rows = np.zeros((20, len(RECORDED) + 1))
+    rows[:, 0] = np.arange(20) * 0.1          # t = 0 ... 1.9 s
+    s._keep(rows[:10])
+    s.feed_until = 1.2
+    s._keep(rows[10:])
+    fed = np.concatenate(got)[:, 0]
+    assert fed[-1] == pytest.approx(1.2) and len(fed) == 13 and len(s.rows()) == 20

@@ -219,7 +219,7 @@ def run(cfg: Config) -> Result:
                 state_ref[0] = link.state
                 ap.fly(link, session, items, cfg)
                 fly_to_disarm(link, session, cfg)
-                flight_end = session.t
+                flight_end = session.feed_until = session.t   # (the live view ends with the CSV)
                 flight_wall = time.monotonic() - (session.started_wall or t0)
                 ap.finish_log(work)   # (ArduPilot writes its log out in real time)
             except (LinkError, SessionError, SitlError) as e:

@@ -12,6 +12,7 @@ FMU are freed.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -105,6 +106,7 @@ class Session:
         self.commands = tuple(commands)   # the mission's commands by sequence number (for the phase)
         self._state = state
         self.on_rows = on_rows
+        self.feed_until = math.inf               # s: on_rows gets no row after this (the flight's end)
         self.packet_timeout = packet_timeout
         self.first_packet_timeout = first_packet_timeout
         self.stop_on_crash = stop_on_crash
@@ -164,8 +166,10 @@ class Session:
         self.chunks.append(full)
         if self.crash is None:
             self.crash = find_crash(full, self.ix)
-        if self.on_rows is not None:
-            self.on_rows(full)
+        if self.on_rows is not None:   # (not what is flown after the flight: the CSV ends with it too)
+            fed = full[full[:, 0] <= self.feed_until + 1e-9]
+            if len(fed):
+                self.on_rows(fed)
 
     def set_state(self, state: VehicleState) -> None:
         """From now on the rows' phase comes from ``state`` (a MAVLink link's)."""
