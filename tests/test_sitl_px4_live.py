@@ -4,9 +4,10 @@ in the page), then served until Ctrl-C (exit 0), with no PX4 process left.
 
 What happens when is decided by events, not by how fast PX4, the bridge and the browser run beside each
 other.  PX4 says what it does on its ground-station link, which the test listens to (EXTENDED_SYS_STATE,
-and its clock in ATTITUDE); once it says it flies on the wing, the test holds PX4 (SIGSTOP: in lockstep the
-whole flight stops with it; ``--packet-timeout`` is longer than any hold), waits until the page has the
-flight up to PX4's clock, checks the page at leisure, and lets it fly on (SIGCONT).  The page itself is no
+and its clock in ATTITUDE); at the message that says it flies on the wing, the watch's own thread holds PX4
+(SIGSTOP: in lockstep the whole flight stops with it; ``--packet-timeout`` is longer than any hold; at 20 x
+real time the whole flight takes less than the browser needs to start), the test waits until the page has
+the flight up to PX4's clock, checks the page at leisure, and lets it fly on (SIGCONT).  The page itself is no
 clock to go by: on this machine, with PX4 flying at 7 x real time, it answered a query only every few
 seconds, by which time the flight had landed.  ``--speedup 20`` keeps the flight short (--live's default is
 real time); nothing here depends on that speed.  The watch speaks first to PX4's ground-station port, so
