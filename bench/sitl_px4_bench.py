@@ -44,7 +44,8 @@ from tailsitter_fmu.sitl.environment import Environment, wind_table  # noqa: E40
 from tailsitter_fmu.sitl.geomagnetic import field  # noqa: E402
 from tailsitter_fmu.sitl.instances import claim  # noqa: E402
 from tailsitter_fmu.sitl.mixer import load_px4_mixer  # noqa: E402
-from tailsitter_fmu.sitl.px4 import SIM_PORT, Px4, bound_ports, find_build  # noqa: E402
+from tailsitter_fmu.sitl.px4 import (MAX_INSTANCE, SIM_PORT, UNUSABLE_INSTANCES, Px4, bound_ports,  # noqa: E402
+                                     find_build)
 from tailsitter_fmu.sitl.px4_bridge import Home, Px4Bridge  # noqa: E402
 from tailsitter_fmu.sitl.session import Session  # noqa: E402
 
@@ -115,7 +116,7 @@ def main() -> int:
     lib = loop_library()
     fmu = default_fmu()
     u = unpack(fmu)
-    inst = claim("px4", bound_ports, first=1, last=40)
+    inst = claim("px4", bound_ports, first=1, last=MAX_INSTANCE, avoid=UNUSABLE_INSTANCES)
     runs: dict[str, list[dict]] = {"null": [], "bridge": [], "null_unpinned": [], "bridge_unpinned": []}
     with tempfile.TemporaryDirectory(prefix="sitl-px4-bench-") as tmp:
         tmp = Path(tmp)

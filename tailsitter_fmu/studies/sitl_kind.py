@@ -583,9 +583,10 @@ class SitlKind(Kind):
 
         spec: SitlSpec = task.spec
         px4 = spec.autopilot == "px4"
+        avoid: frozenset[int] = frozenset()
         if px4:   # PX4's instance numbers 1..MAX_INSTANCE (its ports of N + 1 ... overlap nobody's below that)
-            from ..sitl.px4 import MAX_INSTANCE, bound_ports
-            last = MAX_INSTANCE
+            from ..sitl.px4 import MAX_INSTANCE, UNUSABLE_INSTANCES, bound_ports
+            last, avoid = MAX_INSTANCE, UNUSABLE_INSTANCES
         else:
             from ..sitl.ardupilot import bound_ports
             last = 100
@@ -598,7 +599,7 @@ class SitlKind(Kind):
             files = write_inputs(spec, spec.ap, work)
             home = Home()
             landing = landing_point(missions.load(files.mission), home.lat, home.lon)
-            inst = claim(spec.autopilot, bound_ports, first=1, last=last)
+            inst = claim(spec.autopilot, bound_ports, first=1, last=last, avoid=avoid)
             try:
                 cfg = Config(fmu=Path(fmu.path), loop_library=lib, ardupilot=Path(spec.ardupilot) if spec.ardupilot
                              else None, defaults=files.defaults, mission=files.mission,
