@@ -30,6 +30,8 @@ from sitl_support import ROOT
 from tailsitter_fmu.studies.study import load_study
 from tailsitter_fmu.studies.sweep import journal_records, read_results, run_serial, run_study
 
+pytestmark = pytest.mark.requires_ardupilot   # every campaign here flies the real ArduPlane SITL
+
 # Tolerances between two flights of the same draw (the same settings, parameters and autopilot file). A SITL
 # flight is not reproducible to the bit (ArduPlane's scheduler runs against the wall clock's jitter in
 # lockstep; docs/sitl.md), so two flights of one draw differ as two flights of the same draw in one campaign

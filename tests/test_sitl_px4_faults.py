@@ -136,6 +136,7 @@ def test_another_systems_messages_on_the_link_s_port_are_not_taken_for_px4_s(tmp
         link.close()
 
 
+@pytest.mark.requires_px4   # (the build is found before the ports are looked at)
 def test_a_port_in_use_is_refused_naming_the_instance(tmp_path: Path, fmu_path: Path) -> None:
     inst = px4_instance(1)
     s = socket.socket()

@@ -66,6 +66,7 @@ def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
     return p
 
 
+@pytest.mark.requires_ardupilot   # (a study names the ArduPlane it flies: it is looked for as it loads)
 def test_a_sitl_study_plans_its_flights_and_each_task_carries_what_it_flies(tmp_path: Path) -> None:
     study = load_study(write(tmp_path, GOOD))
     plan = study.plan()
@@ -92,6 +93,7 @@ def test_a_sitl_study_plans_its_flights_and_each_task_carries_what_it_flies(tmp_
     assert parse_parm(files.defaults[-1].read_text()) == pytest.approx(t.spec.ap, rel=1e-8)
 
 
+@pytest.mark.requires_ardupilot   # (a study names the ArduPlane it flies: it is looked for as it loads)
 def test_the_flight_s_environment_is_the_bridge_s_with_the_drawn_values(tmp_path: Path) -> None:
     from tailsitter_fmu.studies.sitl_kind import environment
 
@@ -114,6 +116,7 @@ def test_a_parameter_file_round_trips_and_bad_lines_are_named() -> None:
         parse_parm("A x\n", "f.parm")
 
 
+@pytest.mark.requires_ardupilot   # (a study names the ArduPlane it flies: it is looked for as it loads)
 def test_a_mission_and_base_files_of_the_user_travel_inside_the_study(tmp_path: Path) -> None:
     (tmp_path / "m.waypoints").write_text(data_file("circuit.waypoints").read_text())
     (tmp_path / "base.parm").write_text(data_file("mavion.parm").read_text() + "Q_TRANS_DECEL 1.5\n")
@@ -197,6 +200,7 @@ def test_the_sitl_kind_runs_one_autopilot_per_core_by_default() -> None:
     assert np.isfinite(n)
 
 
+@pytest.mark.requires_ardupilot   # (a study names the ArduPlane it flies: it is looked for as it loads)
 def test_the_campaign_summary_counts_bins_and_ranks_the_worst_flights(tmp_path: Path) -> None:
     """campaign.md and campaign.png from known records: the overall rate and its Wilson interval, the rate in
     each bin of a varied quantity (k/n and the interval of rates.wilson_interval), the worst flights ranked
