@@ -177,4 +177,6 @@ def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, t
     air = np.flatnonzero(r["ground_force"][100:] == 0.0) + 100
     lift_off, touchdown = r["time"][air[0]], r["time"][air[-1]]
     first, last = (float(m.group(k)) * PHYSICS_PER_LOG_SECOND for k in (2, 3))
-    assert lift_off < first < lift_off + 1.5 and touchdown - 1.5 < last < touchdown, (lift_off, first, last, touchdown)
+    assert lift_off < first and last < touchdown, (lift_off, first, last, touchdown)
+    if not re.search(r"\d+ gaps in the samples", report):   # (on a loaded machine ArduPilot drops log messages)
+        assert first < lift_off + 1.5 and touchdown - 1.5 < last, (lift_off, first, last, touchdown)

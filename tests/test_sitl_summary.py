@@ -38,6 +38,7 @@ def flight(final_pitch_deg: float = 90.0) -> np.ndarray:
     r[:, IX["pos_n"]] = np.where(t >= 80, 0.5, 0.0) + 100.0 * np.sin(np.pi * np.clip((t - 25) / 40, 0, 1))
     q = np.array(quat_of_pitch(math.radians(90.0)))
     r[:, [IX[f"quat_{c}"] for c in "wxyz"]] = q
+    r[(t >= 22) & (t < 60), IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(5.0))   # on the wing
     r[t >= 85, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(final_pitch_deg))
     ph = np.full(t.size, CODES["ground"], dtype=float)
     ph[(t >= 10) & (t < 20)] = CODES["takeoff"]
@@ -72,6 +73,20 @@ def test_the_figures_of_a_flight_with_known_answers() -> None:
     assert s.max_altitude == pytest.approx(10.0)
     assert s.real_time_factor == pytest.approx(10.0)
     assert s.landed_upright
+
+
+def test_a_late_label_does_not_put_the_back_transition_into_the_circuit() -> None:
+    """The autopilot's state reaches the bridge late (UDP, a loaded machine): rows still labelled cruise
+    and the circuit's mission item while the nose is already pitched up and the airspeed falls are not the
+    circuit's (seen: a PX4 flight's lowest circuit airspeed 2.5 m/s)."""
+    r = flight()
+    late = (r[:, 0] >= 54.0) & (r[:, 0] < 55.0)
+    r[late, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(70.0))
+    r[late, IX["airspeed"]] = 2.5
+    s = summarise(r, TEXTS, 9.0)
+    assert s.min_cruise_airspeed == pytest.approx(10.0, abs=1e-3)
+    r[late, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(30.0))   # still on the wing: counted
+    assert summarise(r, TEXTS, 9.0).min_cruise_airspeed == pytest.approx(2.5)
 
 
 def test_lying_down_at_the_end_is_not_landed_upright() -> None:

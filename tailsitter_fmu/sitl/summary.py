@@ -64,6 +64,7 @@ def _text_time(texts: list[tuple[float, str]], needle: str, after: float) -> flo
 
 
 CRUISE_SETTLE = 5.0       # s: the cruise figures leave out the first seconds after the transition
+CIRCUIT_TILT = 45.0       # deg: the nose pitched up more than this is no longer the circuit (circuit())
 CLEAR_HEIGHT = 0.3        # m: a touchdown is the first contact after the contact points were this high
 DESCENT_HEIGHT = 6.0      # m above the take-off point: the final descent starts at its last downward crossing
                           # (without the autopilot's word for it; ArduPilot's Q_LAND_FINAL_ALT default)
@@ -84,13 +85,16 @@ def _descent_start(t: np.ndarray, height: np.ndarray, landing: float) -> float:
 
 def circuit(rows: np.ndarray, ix: dict[str, int]) -> np.ndarray:
     """The fixed-wing flight of the mission proper: from CRUISE_SETTLE s after the transition until the
-    last mission item (the landing, whose approach slows down) begins."""
+    last mission item (the landing, whose approach slows down) begins, the nose less than CIRCUIT_TILT deg
+    from level.  (The phase and the mission item are the autopilot's word, which reaches the bridge late
+    when it comes over UDP on a loaded machine -- PX4's, seconds of simulated time at 20 x real time -- or not
+    at all; the nose pitched up is the back-transition already, whatever the label says.)"""
     t, phase, seq = rows[:, 0], rows[:, ix["phase"]], rows[:, ix["ap_mission_seq"]]
     fw = phase == CODES["cruise"]
     if not fw.any():
         return fw
     fw &= t >= t[np.flatnonzero(fw)[0]] + CRUISE_SETTLE
-    return fw & (seq < seq.max())
+    return fw & (seq < seq.max()) & (tilt_deg(rows, ix) > 90.0 - CIRCUIT_TILT)
 
 
 def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> Summary:
