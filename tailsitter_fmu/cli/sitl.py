@@ -180,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record_rate > rate:
         raise UserError(f"--record-rate {args.record_rate:g} Hz: at most the physics rate, {rate:g} Hz")
     if args.speedup is not None and not (math.isfinite(args.speedup) and 0 < args.speedup <= 10000):
-        raise UserError(f"--speedup {args.speedup:g} must be within 0 to 10000")
+        raise UserError(f"--speedup {args.speedup:g} must be a number above 0, at most 10000")
     if args.speedup is not None:
         speedup = args.speedup
     elif autopilot == "ardupilot":
