@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -24,6 +25,12 @@ ARTIFACTS = ROOT / "test-artifacts"
 BUILD_INPUTS = ("fmu_src", "fmubuild", "tailsitter_fmu", "build.py", "setup.py", "requirements.txt", "pyproject.toml")
 TOOLCHAINS = ("gcc", "x86_64-w64-mingw32-gcc")
 KEEP_BUILDS = 2  # source states kept in the cache (the newest)
+
+# A suite started with SIGINT ignored (a background job of a script, nohup) would pass that on to every command
+# it starts, and Python then never raises KeyboardInterrupt: the tests of Ctrl-C would see the command fly on.
+# The suite's own processes take SIGINT back, so that their children start with it as a user's shell gives it.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def source_hash() -> str:
