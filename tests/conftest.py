@@ -6,6 +6,7 @@ sessions share one build (docs/testing.md, "Adding a test")."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import signal
@@ -258,9 +259,19 @@ def ardupilot_binary() -> Path:
 
 @pytest.fixture(scope="session")
 def ardupilot_flight(ardupilot_binary: Path, fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> ArduPilotFlight:
-    """The shipped circuit (VTOL take-off, transition, circuit, VTOL landing) flown once per session in still
-    air by the real ArduPlane SITL binary (--ardupilot, $TAILSITTER_ARDUPLANE, or ../shared/ardupilot/): every
+    """The shipped circuit (VTOL take-off, transition, circuit, VTOL landing) flown once per run (shared by the
+    run's xdist workers; tests must not write into its directory) in still air by the real ArduPlane SITL binary (--ardupilot, $TAILSITTER_ARDUPLANE, or ../shared/ardupilot/): every
     test that uses it needs that binary (``ardupilot_binary``, asked for before the FMU is built)."""
     from sitl_support import instance
 
-    return fly_ardupilot(tmp_path_factory.mktemp("ardupilot") / "circuit.csv", instance(10), fmu=fmu_path)
+    def fly(directory: Path) -> None:
+        f = fly_ardupilot(directory / "circuit.csv", instance(10), fmu=fmu_path)
+        (directory / "outcome.json").write_text(json.dumps({"stdout": f.stdout, "stderr": f.stderr,
+                                                            "returncode": f.returncode}))
+
+    # one flight for the whole run: the xdist workers share it (each would fly its own otherwise)
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    d = shared_build(shared / "flights", f"ardupilot-circuit-{fmu_path.parent.name}", fly)
+    out = json.loads((d / "outcome.json").read_text())
+    return ArduPilotFlight(d / "circuit.csv", d / "circuit.bin", out["stdout"], out["stderr"], out["returncode"])

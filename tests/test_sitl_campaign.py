@@ -1,9 +1,10 @@
 """Campaigns of real ArduPlane SITL flights (the sitl study kind, tailsitter_fmu/studies/sitl_kind.py) on Dask:
 
-* a small campaign (four flights, two varied quantities, two local workers) gives the figures of the same
+* a small campaign (two flights of the circuit, two quantities drawn at random, two local workers) gives the figures of the same
   draws flown one by one in this process, within tolerances that a SITL flight's own run-to-run spread
   sets (below: SITL runs are not reproducible to the bit);
-* two flights side by side never share a SITL instance or a core;
+* two flights side by side never share a SITL instance or a core (these and the tests below fly a VTOL hop:
+  what they test is the campaign's machinery, not the mission);
 * a worker killed in mid-flight takes its ArduPlane with it, the flight is flown again or recorded as that
   flight's error, and an interrupted campaign resumes where it stopped (the journal) without flying a
   finished flight again;
@@ -46,6 +47,8 @@ CALM_PAIR = """
 [study]
 name = "{name}"
 kind = "sitl"
+seed = 3
+samples = 2
 figures = ["success", "touchdown_distance", "touchdown_speed", "touchdown_tilt_deg", "max_vtol_drift",
            "min_circuit_airspeed", "peak_height", "wall_time", "real_time_factor", "instance", "cpu"]
 
@@ -53,15 +56,28 @@ figures = ["success", "touchdown_distance", "touchdown_speed", "touchdown_tilt_d
 autopilot = "ardupilot"
 
 [vary.mass]
-grid = [1.0, 1.03]
+dist = "uniform"
+low = 1.0
+high = 1.03
 relative = true
 
 [vary."ap.Q_TRANS_DECEL"]
-grid = [2.0, 1.8]
+dist = "uniform"
+low = 1.8
+high = 2.0
+"""
+
+# A VTOL hop (take-off to 8 m, land where it took off: about 40 s of flight against the circuit's 140 s)
+# for the tests of the campaign's machinery, whose flights need not fly the circuit.
+HOP = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t43.5650000\t1.4750000\t150.000000\t1
+1\t0\t3\t84\t0\t0\t0\t0\t0\t0\t8.000000\t1
+2\t0\t3\t85\t0\t0\t0\t0\t43.5650000\t1.4750000\t0.000000\t1
 """
 
 
 def study_file(tmp_path: Path, text: str, name: str) -> Path:
+    (tmp_path / "hop.waypoints").write_text(HOP)
     p = tmp_path / f"{name}.toml"
     p.write_text(textwrap.dedent(text).replace("{name}", name))
     return p
@@ -71,7 +87,7 @@ def test_a_campaign_on_two_workers_gives_the_figures_of_its_flights_flown_one_by
                                                                                      tmp_path: Path) -> None:
     study = load_study(study_file(tmp_path, CALM_PAIR, "pair"))
     res = run_study(study, tmp_path / "out", fmu=fmu_path, workers=2)
-    assert res.n_ok == 4 and res.n_failed == 0, [(r.status, r.error, r.note) for r in res.records]
+    assert res.n_ok == 2 and res.n_failed == 0, [(r.status, r.error, r.note) for r in res.records]
     # the two workers flew side by side: two processes, and never the same instance or core at once
     assert len({r.pid for r in res.records}) == 2
     alone = {r.id: r for r in run_serial(study, fmu=fmu_path)}
@@ -83,7 +99,7 @@ def test_a_campaign_on_two_workers_gives_the_figures_of_its_flights_flown_one_by
             assert abs(r.figures[k] - a.figures[k]) <= tol, (r.values, k, r.figures[k], a.figures[k])
     # the summary: the rate with its interval, and each flight's command to fly it again
     md = (tmp_path / "out" / "campaign.md").read_text()
-    assert "landed upright: success rate 4/4 = 1 (95 % Wilson interval 0.51 to 1)" in md
+    assert "landed upright: success rate 2/2 = 1 (95 % Wilson interval 0.34 to 1)" in md
     assert (tmp_path / "out" / "campaign.png").stat().st_size > 10_000
     some = res.records[0].id
     cmd = (tmp_path / "out" / "runs" / f"{some}.command").read_text()
@@ -109,6 +125,7 @@ def test_two_flights_side_by_side_never_share_an_instance_or_a_core(fmu_path: Pa
         figures = ["success", "instance", "cpu", "wall_time"]
         [sitl]
         autopilot = "ardupilot"
+        mission = "hop.waypoints"
         [vary.replicate]
         grid = [0, 1]
         """, "side"))
@@ -180,6 +197,7 @@ def test_a_killed_worker_and_an_interrupted_campaign_lose_no_flight(fmu_path: Pa
         figures = ["success", "touchdown_distance", "wall_time"]
         [sitl]
         autopilot = "ardupilot"
+        mission = "hop.waypoints"
         [vary.replicate]
         grid = [0, 1, 2, 3]
         """, "killed")
@@ -235,6 +253,7 @@ def test_a_flight_that_cannot_be_flown_keeps_its_files_and_says_why(fmu_path: Pa
         kind = "sitl"
         [sitl]
         autopilot = "ardupilot"
+        mission = "hop.waypoints"
         [vary."ap.Q_TRANS_DECL"]
         grid = [2.0]
         """, "typo"))
@@ -244,7 +263,7 @@ def test_a_flight_that_cannot_be_flown_keeps_its_files_and_says_why(fmu_path: Pa
     assert "ArduPilot has no parameter 'Q_TRANS_DECL' (did you mean 'Q_TRANS_DECEL'?)" in r.error
     runs = tmp_path / "out" / "runs"
     rows = read_result(runs / f"{r.id}.csv")                 # the CSV python -m viewer plays
-    assert rows["time"][-1] > 100 and "phase" in rows.dtype.names
+    assert rows["time"][-1] > 60 and "phase" in rows.dtype.names   # the whole hop: ArduPlane boots for 42 s
     log = DFReader.DFReader_binary(str(runs / f"{r.id}.bin"))
     assert log.recv_match(type=["PARM"]) is not None         # ArduPilot's own log
     md = (tmp_path / "out" / "campaign.md").read_text()

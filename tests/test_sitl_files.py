@@ -170,3 +170,49 @@ def test_the_vehicle_stands_edge_on_to_a_steady_wind() -> None:
     assert standing_heading(parse_environment({})) == 0.0
     assert standing_heading(parse_environment({"wind": {"speed": 3.0, "from_deg": 270.0}})) == 0.0
     assert standing_heading(parse_environment({"wind": {"speed": 3.0, "from_deg": 0.0}})) == 90.0
+
+
+def test_the_wait_for_ardupilot_s_log_ends_with_the_drain_not_at_the_trickle(tmp_path: Path,
+                                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """After a flight ArduPilot drains its log buffer at MB/s, then, disarmed, adds a few hundred bytes a
+    second for as long as it runs: the wait ends once the drain is over (a wait for a size that never
+    changes again ran to its 60 s limit after every flight), and never while it drains."""
+    import threading
+    import time
+
+    from tailsitter_fmu.sitl import ardupilot_flight as af
+
+    monkeypatch.setattr(af, "LOG_DRAIN_LIMIT", 40.0)
+    (tmp_path / "logs").mkdir()
+    log = tmp_path / "logs" / "00000001.BIN"
+    log.write_bytes(b"")
+    drained, stop = threading.Event(), threading.Event()
+
+    def writer() -> None:
+        with open(log, "ab") as f:
+            for _ in range(15):                      # the drain: 15 x 200 kB, 0.1 s apart (2 MB/s)
+                f.write(bytes(200_000))
+                f.flush()
+                time.sleep(0.1)
+            drained.set()
+            while not stop.is_set():                 # the trickle: 100 B every 0.2 s
+                f.write(bytes(100))
+                f.flush()
+                time.sleep(0.2)
+
+    class Alive:
+        alive = staticmethod(lambda: True)
+
+    ap = af.Ardupilot()
+    ap.process = Alive()  # type: ignore[assignment]
+    th = threading.Thread(target=writer)
+    th.start()
+    try:
+        t0 = time.monotonic()
+        ap.finish_log(tmp_path)
+        waited = time.monotonic() - t0
+        assert drained.is_set() and log.stat().st_size >= 3_000_000     # not before the drain's end
+        assert waited < af.LOG_DRAIN_LIMIT - 10.0, waited                # and not at the limit
+    finally:
+        stop.set()
+        th.join()

@@ -22,7 +22,10 @@ from .session import Session
 
 DEFAULT_PARM = "mavion.parm"
 MONITOR_PORT_OFFSET = 2   # SERIAL1 of SITL (tcp 5762 + 10 N): MAVLink, free while a ground station has SERIAL0
-LOG_SETTLED = 1.0         # s of wall time the log file must keep its size to be written out
+LOG_SETTLED = 1.0         # s of wall time over which the log file must grow by less than LOG_TRICKLE ...
+LOG_TRICKLE = 32_000      # ... bytes to be written out: the buffer drains at MB/s (3.7 MB/s measured), while
+                          # ArduPilot, disarmed on the ground and left without physics, goes on adding a few
+                          # hundred bytes a second (0.5 kB/s measured) for as long as it runs
 LOG_DRAIN_LIMIT = 60.0    # s of wall time at most for that
 
 
@@ -102,18 +105,20 @@ class Ardupilot:
 
     def finish_log(self, work: Path) -> None:
         """After the flight, until ArduPilot has written its log out: its file writer drains its buffer
-        (LOG_FILE_BUFSIZE) in real time while the simulation may have run several times faster; the newest
-        logs/*.BIN keeps its size for LOG_SETTLED s (at most LOG_DRAIN_LIMIT s)."""
+        (LOG_FILE_BUFSIZE) in real time while the simulation may have run several times faster; done when
+        the newest logs/*.BIN has grown by less than LOG_TRICKLE bytes over the last LOG_SETTLED s (at most
+        LOG_DRAIN_LIMIT s). (Waiting for a size that never changes again would wait for the limit: the
+        disarmed ArduPilot never stops adding its trickle.)"""
         alive = self.process.alive if self.process is not None else (lambda: False)
         logs = work / "logs"
-        t_end = time.monotonic() + LOG_DRAIN_LIMIT
-        last, since = -1, time.monotonic()
-        while time.monotonic() < t_end and alive():
+        start = time.monotonic()
+        seen: list[tuple[float, int]] = []
+        while time.monotonic() - start < LOG_DRAIN_LIMIT and alive():
             files = sorted(logs.glob("*.BIN")) if logs.is_dir() else []
-            size = files[-1].stat().st_size if files else 0
-            if size != last:
-                last, since = size, time.monotonic()
-            elif time.monotonic() - since >= LOG_SETTLED:
+            now = time.monotonic()
+            seen.append((now, files[-1].stat().st_size if files else 0))
+            back = [sz for t, sz in seen if t <= now - LOG_SETTLED]
+            if back and files and seen[-1][1] - back[-1] < LOG_TRICKLE:
                 return
             time.sleep(0.1)
 
