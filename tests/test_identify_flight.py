@@ -293,6 +293,9 @@ def test_log_problems_are_named(lags_csv: Path, tmp_path: Path) -> None:
         ([str(_px4_log(lags_csv, tmp_path / "ok.ulg")), "--mixer", str(tmp_path / "missing.toml")], "missing.toml"),
         ([str(_px4_log(lags_csv, tmp_path / "disarmed.ulg", disarmed=True))], "only 0 samples in the air"),
         ([str(lags_csv), "--rate", "0"], "rate 0 Hz must be a positive number"),
+        ([str(lags_csv), "--velocity-sd", "-0.1"], "--velocity-sd -0.1: must be m/s in [0, 10]"),
+        ([str(lags_csv), "--velocity-sd", "nan"], "--velocity-sd nan: must be m/s in [0, 10]"),
+        ([str(lags_csv), "--sideslip-scale-sd", "0.7"], "--sideslip-scale-sd 0.7: must be a fraction in [0, 0.5)"),
     ]
     for argv, words in cases:
         err = io.StringIO()

@@ -15,15 +15,15 @@ bridge recording its CSV at 300 Hz; then ``tailsitter-fmu identify flight`` from
 (c) from ArduPilot's own DataFlash log, what an autopilot knows: its EKF3's attitude and velocity, its IMU
     after its 20 Hz filters (read 11.3 ms later), its servo outputs (RCOU at 25 Hz) reconstructed at the
     loop rate between their samples from the rate controllers' outputs (logs/servo_rate.py) through the
-    SITL mixer and the given actuator lags (``--set actuator_dynamics=1``), resampled onto 100 Hz.  The
-    log's intervals hold the truth 81 % of the time, not 95 % (docs/identification.md: six flights of
-    three vehicles, 68 of 84; Cy0 in none, Cd0 in 2 of 6: the EKF's velocity noise, an error in the
-    regressors no interval here contains), so the test requires what held in every one of them: every
-    parameter the report calls determined (95 % interval within +-5 %) within DETERMINED_TOL of the truth
-    (the worst: phi_mw_r 8.5 %, Cla 5.7 %), the intervals of ROBUST (kf and Jxx outside theirs before
-    issue 26) holding the truth (at least ROBUST_INSIDE of the seven, all of them once twice as wide: one flight
-    cannot ask more of 95 % intervals; a km just outside its interval was seen once), and at least BIN_INSIDE
-    of the 14 in all (the study: 9 to 13).
+    SITL mixer and the given actuator lags (``--set actuator_dynamics=1``), resampled onto 100 Hz, its
+    EKF's velocity error in the intervals (--velocity-sd 0.05, --sideslip-scale-sd 0.015, the defaults for
+    a log: identify/velocity_error.py).  On six new flights of three vehicles the log's intervals held the
+    truth 83 times of 84 (docs/identification.md; 68 of 84 without the velocity's error), every one of them
+    13 or 14 of its 14, and every parameter the report called determined (95 % interval within +-5 %) was
+    inside its interval and within 2.8 % of the truth.  So the test requires: every determined parameter
+    inside its interval and within DETERMINED_TOL of the truth, at least BIN_INSIDE of the 14 intervals
+    holding the truth, at least ROBUST_INSIDE of the seven ROBUST ones (one flight cannot ask more of 95 %
+    intervals), and all of those once twice as wide.
 
 Every CSV bound is below the perturbation of its parameter: the MAVion's values, the fit's start, fail it.
 The coverage studies over more flights and vehicles: docs/identification.md.
@@ -50,10 +50,10 @@ PERTURBED = dict(Cd0=0.12, Cy0=0.12, Cla=6.6, ac_offset=-0.025, xi_f=0.30, xi_m=
                  phi_mw_p=0.30, phi_mw_q=0.40, phi_mw_r=0.15, Jxx=0.0045, Jyy=0.0045, Jzz=0.0090)
 CSV_TOL = dict(Cd0=1e-9, Cy0=1e-9, Cla=1e-9, ac_offset=1e-9, xi_f=1e-9, kf=1e-9, xi_m=1e-4, km=1.5e-2,
                phi_mw_p=5e-3, phi_mw_q=5e-3, phi_mw_r=5e-3, Jxx=3e-2, Jyy=3e-2, Jzz=3e-2)
-DETERMINED_TOL = 0.10        # a parameter the report calls determined: within 10 % of the truth (docstring)
+DETERMINED_TOL = 0.05        # a parameter the report calls determined: within 5 % of the truth (docstring)
 ROBUST = ("xi_m", "kf", "km", "phi_mw_q", "Jxx", "Jyy", "Jzz")   # inside their intervals in every study flight
-BIN_INSIDE = 9
-ROBUST_INSIDE = len(ROBUST) - 2
+BIN_INSIDE = 12
+ROBUST_INSIDE = len(ROBUST) - 1
 NOISE_SEEDS = (0, 1, 2)
 PHYSICS_PER_LOG_SECOND = (1e6 / 1200.0) / 833.0    # ArduPilot SITL's clock: 833 us per 1/1200 s frame
 
@@ -161,6 +161,7 @@ def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, t
                      + "$", report, re.M), report
     # the intervals hold the truth as they did in every flight of the study
     inside = {n: float(r[3]) <= PERTURBED[n] <= float(r[4]) for n, r in rows.items()}
+    assert all(inside[n] for n in determined), {n: rows[n] for n in determined if not inside[n]}
     # (one flight: seven 95 % intervals miss one of them about a third of the time even when they are right;
     # at least ROBUST_INSIDE of them hold the truth (three or more misses: 0.4 % for right intervals), and every
     # one holds it once twice as wide (z 3.9: 1e-4 each), which intervals too narrow by half would fail)
@@ -170,6 +171,8 @@ def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, t
     assert sum(inside.values()) >= BIN_INSIDE, {n: rows[n] for n in rows if not inside[n]}
     assert "the IMU's scale factors known to 0.2 % (accelerometer) and 0.3 % (gyro)" in report
     assert "the actuators between their logged samples: the estimates with the other history the log allows" in report
+    assert "the logged velocity's error (the EKF's), 5 cm/s rms per axis correlated over 1.2 s, 4 draws" in report
+    assert "the logged lateral air velocity 1.5 % short (an EKF that fuses a zero sideslip" in report
     # the samples fitted are in the air: after the lift-off, before the touchdown (the bridge's truth)
     m = re.search(r"samples at (\S+) Hz, t = (\S+) to (\S+) s", report)
     assert m and m.group(1) == "100", report

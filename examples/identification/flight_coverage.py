@@ -119,7 +119,8 @@ def study(directory: Path, seeds: int, kinds: tuple[str, ...] = ("csv", "bin")) 
             continue
         t0 = time.monotonic()
         f = flight.identify(read_flight(csv.with_suffix(".bin"), rate=BIN_RATE),
-                            with_overrides(None, {"actuator_dynamics": 1}), imu_scale_sd=flight.LOG_IMU_SCALE_SD).fit
+                            with_overrides(None, {"actuator_dynamics": 1}), imu_scale_sd=flight.LOG_IMU_SCALE_SD,
+                            velocity_sd=flight.LOG_VELOCITY_SD, sideslip_scale_sd=flight.LOG_SIDESLIP_SCALE_SD).fit
         results["bin"].append({"flight": csv.with_suffix(".bin").name, "seconds": time.monotonic() - t0,
                                **_record(f, truth)})
         print(f"{csv.with_suffix('.bin').name}: {_line(results['bin'][-1])}", flush=True)

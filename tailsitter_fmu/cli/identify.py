@@ -61,6 +61,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     fl.add_argument("--imu-scale-sd", metavar="ACCEL,GYRO", default=None,
                     help="standard uncertainties of the IMU's scale factors, fractions, in the intervals (default "
                     "0.002,0.003 for a .bin or .ulg: a calibrated MEMS IMU; 0,0 for a CSV)")
+    fl.add_argument("--velocity-sd", type=float, default=None, metavar="M/S",
+                    help="the logged velocity's error (an EKF's), m/s rms per axis, correlated over 1.2 s, in the "
+                    "intervals (default 0.05 for a .bin or .ulg, 0 for a CSV)")
+    fl.add_argument("--sideslip-scale-sd", type=float, default=None, metavar="FRACTION",
+                    help="the logged lateral air velocity's shortfall (an EKF that fuses a zero sideslip in forward "
+                    "flight), one standard uncertainty, in the intervals (default 0.015 for a .bin or .ulg, 0 for a CSV)")
     fl.add_argument("--mixer", metavar="FILE", help="how a log's servo outputs become omega1 omega2 delta1 delta2: "
                     "for a .bin the SITL bridge's mixer TOML (docs/sitl.md), for a .ulg the PX4 actuator map "
                     "(docs/logs.md); default the MAVion's")
@@ -80,6 +86,19 @@ def _imu_scale(args: argparse.Namespace) -> tuple[float, float]:
     if not (0.0 <= a < 0.5 and 0.0 <= g < 0.5):
         raise UserError(f"--imu-scale-sd {args.imu_scale_sd!r}: each must be a fraction in [0, 0.5)")
     return a, g
+
+
+def _velocity_errors(args: argparse.Namespace) -> tuple[float, float]:
+    from ..identify.flight import LOG_SIDESLIP_SCALE_SD, LOG_VELOCITY_SD
+
+    logs = any(Path(p).suffix.lower() in (".bin", ".ulg") for p in args.logs)
+    sd = (LOG_VELOCITY_SD if logs else 0.0) if args.velocity_sd is None else args.velocity_sd
+    ss = (LOG_SIDESLIP_SCALE_SD if logs else 0.0) if args.sideslip_scale_sd is None else args.sideslip_scale_sd
+    if not 0.0 <= sd <= 10.0:
+        raise UserError(f"--velocity-sd {sd:g}: must be m/s in [0, 10]")
+    if not 0.0 <= ss < 0.5:
+        raise UserError(f"--sideslip-scale-sd {ss:g}: must be a fraction in [0, 0.5)")
+    return sd, ss
 
 
 def _outputs(args: argparse.Namespace) -> tuple[Path, Path, Path]:
@@ -123,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
             from ..identify.flight_data import DEFAULT_WINDOW, read_flight
 
             window = DEFAULT_WINDOW if args.filter_window is None else args.filter_window
+            vsd, ssd = _velocity_errors(args)
             flights = [read_flight(p, mixer=args.mixer, rate=args.rate) for p in args.logs]
             notes = [n for f in flights for n in f.notes if n not in notes]
             if params["actuator_dynamics"] == 0 and any(Path(p).suffix.lower() in (".bin", ".ulg") for p in args.logs):
@@ -131,7 +151,8 @@ def run(args: argparse.Namespace) -> int:
                              "flying this model: add --set actuator_dynamics=1 with their tau_omega, tau_delta "
                              "(docs/identification.md)")
             res = mod.identify(flights, params, fix=args.fix, free=args.free, window=window, t0=args.t0,
-                               t1=args.t1, margin=margin, sources=list(args.logs), imu_scale_sd=_imu_scale(args))
+                               t1=args.t1, margin=margin, sources=list(args.logs), imu_scale_sd=_imu_scale(args),
+                               velocity_sd=vsd, sideslip_scale_sd=ssd)
             header = [f"identified by: tailsitter-fmu identify flight {' '.join(args.logs)}", f"given values: {src}"]
         check_vehicle(res.params)
         text = mod.report(res, src)

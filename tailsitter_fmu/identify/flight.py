@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import catalog
+from . import catalog, velocity_error
 from .constraints import DEFAULT_MARGIN, bound_constraints, phi_constraints, relevant
 from .flight_data import ACTUATORS, DEFAULT_WINDOW, FlightSamples, apply, apply_intervals, samples
-from .lsq import Fit, Problem, fit
+from .lsq import Fit, Model, Problem, fit
 from .regressors import Regressors, coefficients, regressors
 
 COMPONENTS = ("accel_x", "accel_y", "accel_z", "angacc_x", "angacc_y", "angacc_z")
@@ -36,6 +36,11 @@ JACKKNIFE_BLOCKS = 10   # the block jackknife's blocks (docs/identification.md, 
 # a log's IMU scale factors, one standard uncertainty: the accelerometer's after a calibration (ArduPilot's
 # INS_ACCSCAL, 0.2 %), the gyro's, which nothing calibrates (a MEMS datasheet's +-0.5 % as a uniform spread, 0.3 %)
 LOG_IMU_SCALE_SD = (0.002, 0.003)
+LOG_VELOCITY_SD = 0.05        # m/s per axis: a logged (EKF) velocity's error (docs/identification.md)
+LOG_SIDESLIP_SCALE_SD = 0.015  # the logged lateral air velocity's shortfall, one standard uncertainty
+VELOCITY_TAU = 1.2            # s: the correlation time of that error (measured: 1.0-1.5 s)
+VELOCITY_DRAWS = 4            # draws of it (each one more fit from the estimate)
+VELOCITY_SEED = 26
 
 
 @dataclass
@@ -163,10 +168,14 @@ def _alternative(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray], params: Mapping[str, float],
              fix: list[str] | None = None, free: list[str] | None = None, window: float = DEFAULT_WINDOW,
              t0: float | None = None, t1: float | None = None, margin: float = DEFAULT_MARGIN,
-             sources: list[str] | None = None, imu_scale_sd: tuple[float, float] = (0.0, 0.0)) -> FlightResult:
+             sources: list[str] | None = None, imu_scale_sd: tuple[float, float] = (0.0, 0.0),
+             velocity_sd: float = 0.0, sideslip_scale_sd: float = 0.0) -> FlightResult:
     """Fit one or more flights (column dicts, flight_data.py); ``params`` are the given values;
     ``imu_scale_sd``: the standard uncertainties of the accelerometer's and the gyro's scale factors
-    (fractions), in the intervals (the measured specific force and angular acceleration scaled)."""
+    (fractions), in the intervals (the measured specific force and angular acceleration scaled);
+    ``velocity_sd`` (m/s) and ``sideslip_scale_sd`` (a fraction): the errors of a logged (EKF) velocity, in the
+    intervals (velocity_error.py: VELOCITY_DRAWS draws of a Gauss-Markov noise of correlation time VELOCITY_TAU,
+    and the lateral air velocity scaled)."""
     if isinstance(flights, Mapping):
         flights = [flights]
     if not flights:
@@ -198,6 +207,27 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
 
         alternatives = (alt_model,)
 
+    if not (velocity_sd >= 0.0 and sideslip_scale_sd >= 0.0):
+        raise catalog.IdentificationError(f"the velocity's uncertainties {velocity_sd:g} m/s, {sideslip_scale_sd:g} "
+                                          "must be >= 0")
+
+    def redrawn(columns: list[list[Mapping[str, np.ndarray]]]) -> tuple[Model, ...]:
+        """The model on each set of the flights' columns drawn again (the samples kept valid as the fit's)."""
+        models = []
+        for cs in columns:
+            segs_k = [_Segment(replace(samples(c, params, window, t0, t1, src), valid=s.valid), params)
+                      for c, src, s in zip(cs, sources, segs)]
+            models.append(lambda p, g=segs_k: np.vstack([x.model(p) for x in g]))
+        return tuple(models)
+
+    input_errors = []
+    if velocity_sd > 0.0:
+        per_flight = [velocity_error.noise_draws(c, velocity_sd, VELOCITY_TAU, VELOCITY_DRAWS, VELOCITY_SEED + k)
+                      for k, c in enumerate(flights)]
+        input_errors.append(("velocity noise", redrawn([list(d) for d in zip(*per_flight)])))
+    if sideslip_scale_sd > 0.0:
+        input_errors.append(("sideslip", redrawn([[velocity_error.sideslip_scaled(c, -sideslip_scale_sd)
+                                                   for c in flights]])))
     cons = relevant(phi_constraints(params, margin) + bound_constraints(params), names)
     shortest = max(s.window for s in segs)
     what = "the flight" if len(segs) == 1 else f"the {len(segs)} flights"
@@ -208,7 +238,7 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
                        for a, g, sd in ((1.0, 0.0, acc_sd), (0.0, 1.0, gyro_sd)) if sd > 0.0)
     f = fit(Problem(names, dict(params), model, y, COMPONENTS, cons, colored=shortest, what=what,
                     groups=(0, 0, 0, 1, 1, 1), jackknife=JACKKNIFE_BLOCKS, alternatives=alternatives,
-                    systematic=systematic))
+                    systematic=systematic, input_errors=tuple(input_errors)))
     times = np.concatenate([s.time[s.valid] for s in segs])
     seg = np.concatenate([np.full(int(np.count_nonzero(s.valid)), k) for k, s in enumerate(segs)])
     notes = sorted({n for s in segs for n in s.notes})
@@ -223,6 +253,13 @@ def identify(flights: list[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
                      "(gyro), one standard uncertainty each, in the intervals (the measured specific force and angular "
                      "acceleration scaled): " + ", ".join(f"{n} {100 * u / abs(e):.2g} %" for n, u, e in
                                                           zip(f.names, f.se_systematic, f.estimate) if e != 0.0))
+    for label, what_err in (("velocity noise", f"the logged velocity's error (the EKF's), {100 * velocity_sd:.3g} cm/s "
+                             f"rms per axis correlated over {VELOCITY_TAU:g} s, {VELOCITY_DRAWS} draws"),
+                            ("sideslip", f"the logged lateral air velocity {100 * sideslip_scale_sd:.3g} % short (an EKF "
+                             "that fuses a zero sideslip in forward flight)")):
+        if label in f.se_inputs:
+            notes.append(f"{what_err}, in the intervals: " + ", ".join(
+                f"{n} {100 * u / abs(e):.2g} %" for n, u, e in zip(f.names, f.se_inputs[label], f.estimate) if e != 0.0))
     if f.se_between is not None:
         big = [(n, 100 * u / abs(e)) for n, u, e in zip(f.names, f.se_between, f.estimate) if e != 0.0]
         notes.append("the actuators between their logged samples: the estimates with the other history the log allows "

@@ -55,6 +55,10 @@ class Problem:
     jackknife: int = 0                  # > 1: also the delete-a-block jackknife over this many blocks of samples
     alternatives: tuple[Model, ...] = ()   # the model with other inputs the data allow: each estimate's change
                                         # with one of them is a standard uncertainty of its own (Fit.se_between)
+    input_errors: tuple[tuple[str, tuple[Model, ...]], ...] = ()   # (label, models): the model with its inputs
+                                        # drawn again within an error they carry (a Monte Carlo of that error):
+                                        # the mean of the estimate's change (delta delta^T) over the draws is a
+                                        # covariance of its own (Fit.se_inputs[label])
     systematic: tuple[tuple[np.ndarray, float], ...] = ()   # (dy (N, C), sd): an error sd * dy of the measurements
                                         # common to the whole data (a sensor's scale factor): its effect on the
                                         # estimate, a standard uncertainty of its own (Fit.se_systematic)
@@ -107,6 +111,7 @@ class Fit:
     t_each: np.ndarray | None = None    # (p,) the t quantile of each parameter's interval
     se_between: np.ndarray | None = None   # (p,) the uncertainty from Problem.alternatives (in se, cov: added)
     se_systematic: np.ndarray | None = None   # (p,) the uncertainty from Problem.systematic (in se, cov: added)
+    se_inputs: dict[str, np.ndarray] = field(default_factory=dict)   # label -> (p,): Problem.input_errors' (added)
     se_statistical: np.ndarray | None = None   # (p,) se without it
     design: np.ndarray | None = None    # (N, C, p) the weighted Jacobian at the estimate (d fitted / d theta / sigma)
 
@@ -506,6 +511,21 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
                 cov_b += np.outer(delta, delta)
         cov_b = along(cov_b)
         cov = cov + cov_b
+    se_inputs: dict[str, np.ndarray] = {}
+    for label, draws in pr.input_errors:
+        from dataclasses import replace
+
+        cov_i, n = np.zeros_like(cov), 0
+        for alt in draws:
+            with np.errstate(all="ignore"):
+                delta = _lm(replace(pr, model=alt), theta.copy(), w, scales) - theta
+            if np.all(np.isfinite(delta)):
+                cov_i += np.outer(delta, delta)
+                n += 1
+        if n:
+            cov_i = along(cov_i / n)
+            cov = cov + cov_i
+            se_inputs[label] = std(cov_i)
     cov_s = None
     if pr.systematic:
         cov_s = np.zeros_like(cov)
@@ -524,4 +544,4 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
                candidates=tuple(tuple(t) for t in tried), weights=w, se_iid=std(cov_iid),
                se_hc3=std(along(cov_hc3)) if cov_hc3 is not None else None, colored_lag=lag, se_colored=std(cov_col),
                se_jackknife=std(cov_jk), interval_from=source, jackknifed=jackknifed, t_each=tq_each, design=J,
-               se_between=std(cov_b), se_statistical=se_stat, se_systematic=std(cov_s))
+               se_between=std(cov_b), se_statistical=se_stat, se_systematic=std(cov_s), se_inputs=se_inputs)
