@@ -7,22 +7,13 @@
  *   prints "N failures" (0 expected)
  */
 #include "../../fmu_src/sitl_bridge.c"
+#include "driver_args.h"
 
 static int failures = 0;
 #define EXPECT(cond, what)                                                            \
     do {                                                                              \
         if (!(cond)) { printf("FAIL: %s (line %d)\n", what, __LINE__); failures++; } \
     } while (0)
-
-static size_t parse_vrs(const char *s, unsigned *out, size_t max) {
-    size_t n = 0;
-    while (*s && n < max) {
-        char *end;
-        out[n++] = (unsigned)strtoul(s, &end, 10);
-        s = *end == ',' ? end + 1 : end;
-    }
-    return n;
-}
 
 static void packet(unsigned char *p, unsigned magic, unsigned rate, uint32_t frame, const uint16_t *pwm, int n) {
     p[0] = (unsigned char)(magic & 0xff); p[1] = (unsigned char)(magic >> 8);

@@ -18,6 +18,7 @@
  *   prints "N checks, M failures" (0 failures expected)
  */
 #include "../../fmu_src/sitl_px4.c"
+#include "driver_args.h"
 
 #include <ctype.h>
 
@@ -33,16 +34,6 @@ static int failures = 0, checks = 0;
 #define R_IN 1                  /* row[0] is the time */
 #define R_GYRO 8
 #define R_ACC 11
-
-static size_t parse_vrs(const char *s, unsigned *out, size_t max) {
-    size_t n = 0;
-    while (*s && n < max) {
-        char *end;
-        out[n++] = (unsigned)strtoul(s, &end, 10);
-        s = *end == ',' ? end + 1 : end;
-    }
-    return n;
-}
 
 static size_t parse_starts(const char *s, unsigned *vr, double *value, size_t max) {
     size_t n = 0;
