@@ -99,7 +99,7 @@ def test_a_campaign_on_two_workers_gives_the_figures_of_its_flights_flown_one_by
             assert abs(r.figures[k] - a.figures[k]) <= tol, (r.values, k, r.figures[k], a.figures[k])
     # the summary: the rate with its interval, and each flight's command to fly it again
     md = (tmp_path / "out" / "campaign.md").read_text()
-    assert "landed upright: success rate 2/2 = 1 (95 % Wilson interval 0.34 to 1)" in md
+    assert "landed upright: success rate 2/2 = 1 (95 % Wilson interval 0.342 to 1)" in md
     assert (tmp_path / "out" / "campaign.png").stat().st_size > 10_000
     some = res.records[0].id
     cmd = (tmp_path / "out" / "runs" / f"{some}.command").read_text()
