@@ -17,6 +17,7 @@ import pytest
 
 from tailsitter_fmu.identify import velocity_error
 from tailsitter_fmu.identify.coverage import acceptance
+from tailsitter_fmu.identify.flight_data import rotation
 from tailsitter_fmu.identify.lsq import Problem, fit
 
 
@@ -61,7 +62,7 @@ def test_the_sideslip_scaling_changes_the_lateral_air_velocity_by_its_factor_onl
             **{k: rng.normal(0, 2, n) for k in ("wind_n", "wind_e", "wind_d")}}
     before = {k: v.copy() for k, v in cols.items()}
     out = velocity_error.sideslip_scaled(cols, -0.015)
-    R = velocity_error._body_to_ned(cols)
+    R = rotation(q)
 
     def body_air(c: dict) -> np.ndarray:
         v = np.stack([c[k] - c[w] for k, w in zip(velocity_error.AXES, ("wind_n", "wind_e", "wind_d"))], -1)

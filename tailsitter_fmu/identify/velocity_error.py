@@ -19,6 +19,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .flight_data import rotation
+
 AXES = ("vel_n", "vel_e", "vel_d")
 
 
@@ -56,20 +58,10 @@ def noise_draws(cols: Mapping[str, np.ndarray], sd: float, tau: float, n: int,
     return out
 
 
-def _body_to_ned(cols: Mapping[str, np.ndarray]) -> np.ndarray:
-    """(N, 3, 3) rotation matrices of the body -> NED quaternions quat_w..quat_z."""
-    w, x, y, z = (np.asarray(cols[k], dtype=float) for k in ("quat_w", "quat_x", "quat_y", "quat_z"))
-    n = np.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
-
-
 def sideslip_scaled(cols: Mapping[str, np.ndarray], scale: float) -> Mapping[str, np.ndarray]:
     """``cols`` with the body-lateral (b2) component of the air velocity (velocity minus wind_n/e/d when the
     columns have a wind) multiplied by ``1 + scale``; the other components, the attitude and the wind unchanged."""
-    R = _body_to_ned(cols)
+    R = rotation(np.stack([np.asarray(cols[k], dtype=float) for k in ("quat_w", "quat_x", "quat_y", "quat_z")], 1))
     v = np.stack([np.asarray(cols[k], dtype=float) for k in AXES], -1)
     wind = np.stack([np.asarray(cols[k], dtype=float) for k in ("wind_n", "wind_e", "wind_d")], -1) \
         if all(k in cols for k in ("wind_n", "wind_e", "wind_d")) else np.zeros_like(v)
