@@ -412,6 +412,22 @@ def _held(pr: Problem, var: np.ndarray, free_var: np.ndarray) -> list[str]:
     return [n for n, v, f in zip(pr.names, var, free_var) if not v > HELD * f]
 
 
+def _changes(pr: Problem, models: tuple[Model, ...], theta: np.ndarray, w: np.ndarray,
+             scales: np.ndarray) -> tuple[np.ndarray, int]:
+    """(sum of delta delta^T, how many): delta the estimate's change, one Levenberg-Marquardt from ``theta``, with
+    the model replaced by each of ``models`` (those whose change is not finite left out)."""
+    from dataclasses import replace
+
+    total, n = np.zeros((theta.size, theta.size)), 0
+    for m in models:
+        with np.errstate(all="ignore"):
+            delta = _lm(replace(pr, model=m), theta.copy(), w, scales) - theta
+        if np.all(np.isfinite(delta)):
+            total += np.outer(delta, delta)
+            n += 1
+    return total, n
+
+
 def fit(pr: Problem, max_passes: int = 12) -> Fit:
     """Estimate ``pr.names`` (see the module doc); raises IdentificationError for a design that cannot
     determine them."""
@@ -501,27 +517,11 @@ def fit(pr: Problem, max_passes: int = 12) -> Fit:
     se_stat = std(cov)
     cov_b = None
     if pr.alternatives:
-        from dataclasses import replace
-
-        cov_b = np.zeros_like(cov)
-        for alt in pr.alternatives:
-            with np.errstate(all="ignore"):
-                delta = _lm(replace(pr, model=alt), theta.copy(), w, scales) - theta
-            if np.all(np.isfinite(delta)):
-                cov_b += np.outer(delta, delta)
-        cov_b = along(cov_b)
+        cov_b = along(_changes(pr, pr.alternatives, theta, w, scales)[0])
         cov = cov + cov_b
     se_inputs: dict[str, np.ndarray] = {}
     for label, draws in pr.input_errors:
-        from dataclasses import replace
-
-        cov_i, n = np.zeros_like(cov), 0
-        for alt in draws:
-            with np.errstate(all="ignore"):
-                delta = _lm(replace(pr, model=alt), theta.copy(), w, scales) - theta
-            if np.all(np.isfinite(delta)):
-                cov_i += np.outer(delta, delta)
-                n += 1
+        cov_i, n = _changes(pr, draws, theta, w, scales)
         if n:
             cov_i = along(cov_i / n)
             cov = cov + cov_i
