@@ -66,6 +66,7 @@ def _text_time(texts: list[tuple[float, str]], needle: str, after: float) -> flo
 CRUISE_SETTLE = 5.0       # s: the cruise figures leave out the first seconds after the transition
 CIRCUIT_TILT = 45.0       # deg: the nose pitched up more than this is no longer the circuit (circuit())
 CLEAR_HEIGHT = 0.3        # m: a touchdown is the first contact after the contact points were this high
+HOVER_TILT = 45.0         # deg: the nose further than this from the vertical has left VTOL flight (the transition)
 DESCENT_HEIGHT = 6.0      # m above the take-off point: the final descent starts at its last downward crossing
                           # (without the autopilot's word for it; ArduPilot's Q_LAND_FINAL_ALT default)
 
@@ -132,12 +133,17 @@ def summarise(rows: np.ndarray, texts: list[tuple[float, str]], wall: float) -> 
     descend = _text_time(texts, "Land final started", 0.0)   # the vertical descent below Q_LAND_FINAL_ALT
     if not math.isfinite(descend):
         descend = _descent_start(t, rows[k0, ix["pos_d"]] - rows[:, ix["pos_d"]], landing)
+    # the VTOL take-off: labelled take-off, and until the nose first pitches over (a label that reaches the bridge
+    # late, as PX4's can on a loaded machine, would put the transition and the circuit's first metres in it)
+    tilt = tilt_deg(rows, ix)
     vtol = (phase == CODES["takeoff"]) & (t >= takeoff if takeoff == takeoff else False)
+    over = np.flatnonzero(vtol & (tilt > HOVER_TILT))
+    if over.size:
+        vtol &= t < t[over[0]]
     if math.isfinite(descend):
         vtol |= (t >= descend) & (t <= (landing if math.isfinite(landing) else t[-1]))
     cruise = circuit(rows, ix)
     V = rows[:, ix["airspeed"]]
-    tilt = tilt_deg(rows, ix)
     vz = rows[:, ix["vel_d"]]
     return Summary(
         takeoff_time=takeoff, transition_start=tr_start, transition_time=tr_done - tr_start,
