@@ -1,6 +1,6 @@
 """The SITL flight's figures from synthetic rows with known answers: take-off and touchdown times, the
 drift in the VTOL phases, the circuit's airspeed, the touchdown, upright or not; the crash criteria; the
-phase of ArduPilot's MAVLink state."""
+phase of ArduPilot's MAVLink state; the session's wait for late telemetry."""
 
 from __future__ import annotations
 
@@ -89,6 +89,22 @@ def test_a_late_label_does_not_put_the_back_transition_into_the_circuit() -> Non
     assert summarise(r, TEXTS, 9.0).min_cruise_airspeed == pytest.approx(2.5)
 
 
+def test_a_late_take_off_label_does_not_put_the_transition_into_the_vtol_drift() -> None:
+    """The take-off label still on rows after the nose has pitched over (seen in CI: a PX4 campaign flight's
+    drift 38 m in calm air, 0.8 m flown again): the VTOL take-off ends when the nose is more than HOVER_TILT
+    from the vertical."""
+    r = flight()
+    late = (r[:, 0] >= 20.0) & (r[:, 0] < 30.0)
+    r[late, IX["phase"]] = CODES["takeoff"]
+    assert 30.0 < r[r[:, 0] < 30.0, IX["pos_n"]].max() < 40.0      # where it is when the label ends
+    assert summarise(r, TEXTS, 9.0).max_hover_drift == pytest.approx(0.5)
+    # a lean within HOVER_TILT is still the take-off: the drift while leaning 40 deg counts
+    lean = (r[:, 0] >= 15.0) & (r[:, 0] < 16.0)
+    r[lean, IX["quat_w"]:IX["quat_z"] + 1] = quat_of_pitch(math.radians(50.0))
+    r[lean, IX["pos_n"]] = 3.0
+    assert summarise(r, TEXTS, 9.0).max_hover_drift == pytest.approx(3.0)
+
+
 def test_lying_down_at_the_end_is_not_landed_upright() -> None:
     s = summarise(flight(final_pitch_deg=10.0), TEXTS, 9.0)
     assert s.final_tilt_deg == pytest.approx(80.0) and not s.landed_upright
@@ -150,3 +166,53 @@ def test_the_live_view_gets_no_row_after_the_flight_s_end() -> None:
     s._keep(rows[10:])
     fed = np.concatenate(got)[:, 0]
     assert fed[-1] == pytest.approx(1.2) and len(fed) == 13 and len(s.rows()) == 20
+
+
+def test_the_bridge_waits_for_the_autopilot_s_late_telemetry(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Session.keep_up: no chunk is served while the autopilot's clock (its SYSTEM_TIME) is more than the lag
+    behind the bridge's; a telemetry that does not come is waited for LAG_WAIT at most per chunk (counted
+    late); keep_up(None) ends the waits."""
+    import time
+
+    from tailsitter_fmu.sitl import session as session_mod
+    from tailsitter_fmu.sitl.core import RECORDED, Served
+    from tailsitter_fmu.sitl.session import Session
+
+    state = VehicleState()
+    state.clock = 1.0
+
+    class Bridge:   # one 0.1 s chunk per call, as fast as asked
+        status = SimpleNamespace(t=0.0, packets=0)
+
+        def serve(self, t_until: float, timeout: float, wall: float) -> tuple[Served, np.ndarray]:
+            self.status.t = round(t_until, 6)
+            self.status.packets += 1
+            row = np.zeros((1, len(RECORDED) + 1))
+            row[0, 0] = self.status.t
+            return Served.CHUNK_DONE, row
+
+    def until(cond, what: str) -> None:  # type: ignore[no-untyped-def]
+        deadline = time.monotonic() + 20.0
+        while not cond():
+            assert time.monotonic() < deadline, what
+            time.sleep(0.002)
+
+    b = Bridge()
+    monkeypatch.setattr(session_mod, "LAG_WAIT", 60.0)
+    s = Session(b, lambda: state)
+    s.keep_up(0.3)
+    s.start()
+    try:
+        for clock in (1.0, 2.0, 2.55):
+            state.clock = clock
+            until(lambda: b.status.t >= clock + 0.3 - 1e-9, "the bridge reaches the lag")
+            time.sleep(0.2)
+            assert clock + 0.3 <= b.status.t <= clock + 0.4 + 1e-9     # (the check is between 0.1 s chunks)
+        assert s.lag_waits >= 3 and s.late_chunks == 0
+        monkeypatch.setattr(session_mod, "LAG_WAIT", 0.02)           # the telemetry stops coming
+        until(lambda: b.status.t > 4.0, "the bridge goes on after LAG_WAIT")
+        assert s.late_chunks >= 10
+        s.keep_up(None)
+        until(lambda: b.status.t > 200.0, "no more waits")
+    finally:
+        s.stop()

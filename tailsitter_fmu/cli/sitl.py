@@ -246,6 +246,9 @@ def run(args: argparse.Namespace) -> int:
     if result.summary is not None and math.isfinite(result.summary.takeoff_time):
         for line in result.summary.lines():
             print(line)
+    if result.late_labels:
+        print(f"warning: {who}'s telemetry stayed late after the bridge waited for it, {result.late_labels} times: the "
+              "phase of those 0.1 s of rows may be late (a loaded machine)", file=sys.stderr)
     if len(result.rows):
         where = ("ArduPilot's log is in the logs/ folder of the ArduPlane you started" if autopilot == "ardupilot"
                  else "PX4's log is in the log/ folder of the PX4 you started")

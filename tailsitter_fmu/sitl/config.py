@@ -72,6 +72,7 @@ class Result:
     bridge: object | None = None              # the bridge's counters at the end (packets, time per part)
     cpu: int | None = None                    # the core the autopilot and the bridge were pinned to (None: not pinned)
     interrupted: bool = False                 # Ctrl-C ended it (error is "interrupted")
+    late_labels: int = 0                      # chunks of rows whose phase came from telemetry still late (Session)
 
 
 

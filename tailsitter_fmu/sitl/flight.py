@@ -245,6 +245,8 @@ def run(cfg: Config) -> Result:
         error, interrupted = "interrupted", True
     finally:
         stop_serving()
+        if session is not None:
+            session.keep_up(None)       # (PX4 stops its telemetry as it shuts down)
         if ap.process is not None:
             ap.process.stop()           # the bridge still answers while the autopilot shuts down
         if link is not None:
@@ -274,7 +276,8 @@ def run(cfg: Config) -> Result:
     summary = summarise(rows, texts, flight_wall) if items and len(rows) else None
     if cfg.out is not None and len(rows):
         write_rows(rows, cfg.out)
-    return Result(rows, summary, log, texts, wall, error, bridge_status, cpu, interrupted)
+    late = session.late_chunks if session is not None else 0
+    return Result(rows, summary, log, texts, wall, error, bridge_status, cpu, interrupted, late)
 
 
 def _died_badly(proc: Process) -> bool:

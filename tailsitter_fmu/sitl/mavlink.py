@@ -80,6 +80,7 @@ class VehicleState:
     gps_fix: int = 0
     prearm_ok: bool = False
     home: bool = False         # HOME_POSITION received
+    clock: float = math.nan    # s: the autopilot's clock in its latest SYSTEM_TIME (PX4 in lockstep: simulated time)
     texts: list[tuple[float, str]] = field(default_factory=list)   # (simulated time, STATUSTEXT)
     modes: dict[int, str] = field(default_factory=lambda: dict(PLANE_MODES), repr=False)
 
@@ -196,6 +197,8 @@ class Link:
                 s.vtol_state, s.landed_state = m.vtol_state, m.landed_state
             elif kind == "STATUSTEXT":
                 s.texts.append((self.clock(), m.text.strip()))   # (PX4's end in a tab)
+            elif kind == "SYSTEM_TIME":
+                s.clock = m.time_boot_ms * 1e-3
             elif kind == "HOME_POSITION":
                 s.home = True
             elif kind == "COMMAND_ACK":

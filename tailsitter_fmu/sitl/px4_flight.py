@@ -23,7 +23,8 @@ from .session import Session
 
 DEFAULT_PARAMS = "mavion-px4.params"
 DEFAULT_MISSION = "circuit.plan"
-MESSAGE_RATE = 10.0   # Hz (simulated) of HEARTBEAT, EXTENDED_SYS_STATE and MISSION_CURRENT: the phase of the rows
+MESSAGE_RATE = 10.0   # Hz (simulated) of HEARTBEAT, EXTENDED_SYS_STATE, MISSION_CURRENT (the phase of the rows), SYSTEM_TIME
+TELEMETRY_LAG = 0.3   # s (simulated): the most the bridge runs ahead of PX4's telemetry (Session.keep_up)
 START_PATIENCE = 20.0   # s (simulated): how long a refused mission start is asked again
 # the streams of PX4's onboard link the bridge does not read (turned off: SET_MESSAGE_INTERVAL -1)
 QUIET_STREAMS = (30, 105, 31, 33, 32, 331, 290, 291, 141, 83, 85, 36, 74, 111)
@@ -138,11 +139,15 @@ class Px4Autopilot:
         for msg in QUIET_STREAMS:
             link.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg, -1))
         for msg in (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_HEARTBEAT,
-                    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT):
+                    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME):
             try:   # (PX4 refuses a MISSION_CURRENT stream on its onboard link: it sends one on every change)
                 link.message_interval(msg, MESSAGE_RATE)
             except LinkError:
                 pass
+        # PX4's onboard link is a thread of its own that lockstep does not wait for: on a loaded machine its
+        # state (the phase of the rows) can come late (the likely cause of a CI campaign flight whose transition
+        # and first 25 m of circuit were labelled take-off); its SYSTEM_TIME carries PX4's clock, the bridge's
+        session.keep_up(TELEMETRY_LAG)
         link.wait(lambda s: s.prearm_ok and s.gps_fix >= 3, "PX4's pre-arm checks (estimator, GPS)",
                   cfg.ready_timeout)
         link.upload_mission(items)

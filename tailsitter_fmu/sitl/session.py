@@ -29,6 +29,7 @@ WALL_SLICE = 0.25        # s of wall time at most per bridge call (the thread st
 # beside the FMU's outputs and inputs: the flight phase (flight/phases.py), the autopilot's flight mode number
 # (ArduPilot's mode, PX4's custom_mode) and the sequence number of its current mission item (-1: unknown)
 RECORD_COLUMNS = ("time", *RECORDED, "phase", "ap_mode", "ap_mission_seq")
+LAG_WAIT = 0.5           # s of wall time at most that a chunk waits for late telemetry (Session.keep_up)
 CRASH_TILT_DEG = 60.0    # on the ground and the nose more than this far from vertical: a crash
 CRASH_SPEED = 4.0        # m/s: touching the ground faster than this: a crash
 
@@ -119,6 +120,10 @@ class Session:
         self.closed = False                      # the autopilot closed the connection (PX4)
         self.started_wall: float | None = None   # first packet
         self.idle = threading.Event()            # no packet for packet_timeout
+        self.max_lag: float | None = None        # s: keep_up's
+        self.lag_waits = 0                       # chunks that waited for the telemetry
+        self.lag_wall = 0.0                      # s of wall time they waited
+        self.late_chunks = 0                     # chunks served with the telemetry still late after LAG_WAIT
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="sitl-bridge", daemon=True)
 
@@ -131,6 +136,7 @@ class Session:
         last_packets, last_change = 0, time.monotonic()
         try:
             while not self._stop.is_set():
+                self._wait_for_telemetry()
                 wait = self.first_packet_timeout if last_packets == 0 else self.packet_timeout
                 rc, rows = b.serve(b.status.t + CHUNK, wait, WALL_SLICE)
                 now = time.monotonic()
@@ -156,6 +162,22 @@ class Session:
             if len(e.rows):
                 self._keep(e.rows)
             self.error = str(e)
+
+    def _wait_for_telemetry(self) -> None:
+        """Before the next chunk (keep_up): while the autopilot's clock in its telemetry is more than max_lag
+        behind the bridge's, serve nothing (the autopilot, in lockstep, waits too), LAG_WAIT s of wall time
+        at most (a lost message is not waited for twice: the next one comes a tenth of a second later)."""
+        lag, s = self.max_lag, self._state()
+        if lag is None or s is None or not math.isfinite(s.clock) or self.bridge.status.t - s.clock <= lag:
+            return
+        start = time.monotonic()
+        self.lag_waits += 1
+        while self.max_lag is not None and self.bridge.status.t - s.clock > lag and not self._stop.is_set():
+            if time.monotonic() - start > LAG_WAIT:
+                self.late_chunks += 1
+                break
+            time.sleep(0.0005)
+        self.lag_wall += time.monotonic() - start
 
     def _keep(self, rows: np.ndarray) -> None:
         s = self._state()
@@ -183,6 +205,14 @@ class Session:
     def set_state(self, state: VehicleState) -> None:
         """From now on the rows' phase comes from ``state`` (a MAVLink link's)."""
         self._state = lambda: state
+
+    def keep_up(self, lag: float | None) -> None:
+        """From now on the bridge serves no chunk while the autopilot's telemetry (the clock of its latest
+        SYSTEM_TIME, VehicleState.clock) is more than ``lag`` s of simulated time behind its own, so that the
+        phase of the rows is the autopilot's state of their time however loaded the machine: PX4 sends its
+        telemetry from a thread that lockstep does not wait for, and the reader may fall behind too.  None:
+        no more (before the autopilot shuts down: PX4 stops its telemetry first)."""
+        self.max_lag = lag
 
     # --- the main thread's view ---------------------------------------------------------------------------
     @property
