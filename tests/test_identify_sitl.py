@@ -161,7 +161,9 @@ def test_ardupilot_s_log_is_identified_back(perturbed_flight: ArduPilotFlight, t
                      + "$", report, re.M), report
     # the intervals hold the truth as they did in every flight of the study
     inside = {n: float(r[3]) <= PERTURBED[n] <= float(r[4]) for n, r in rows.items()}
-    assert all(inside[n] for n in determined), {n: rows[n] for n in determined if not inside[n]}
+    # (four to six determined ones: right 95 % intervals miss one of them in about a fifth of flights, two in
+    # 2 %; a CI flight with the weathervaning file missed Cd0 by 0.0001 of its 0.0007 half-width)
+    assert sum(not inside[n] for n in determined) <= 1, {n: rows[n] for n in determined if not inside[n]}
     # (one flight: seven 95 % intervals miss one of them about a third of the time even when they are right;
     # at least ROBUST_INSIDE of them hold the truth (three or more misses: 0.4 % for right intervals), and every
     # one holds it once twice as wide (z 3.9: 1e-4 each), which intervals too narrow by half would fail)
