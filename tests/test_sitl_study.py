@@ -192,6 +192,38 @@ def test_a_bad_sitl_study_is_refused_naming_the_key_and_line(tmp_path: Path, ext
     assert not math.isnan(float(line))
 
 
+def test_the_summary_names_how_flights_ended_an_autopilot_abort_apart_from_a_crash() -> None:
+    """The endings line counts each way a flight ended: a crash by its phase (the figure, else the note), the
+    mission's time limit, and a failed flight by its cause: ArduPlane's floating-point abort (what 4.5.7
+    printed in a campaign), a signal, a worker that died (the sweep's own error text)."""
+    from tailsitter_fmu.studies.sitl_report import endings, failure_cause
+    from tailsitter_fmu.studies.sweep import RunRecord
+
+    fpe = ("ArduPilot (arduplane) stopped (killed by signal 6); it printed:\nSERIAL2 on TCP port 5773\n"
+           "ERROR: Floating point exception - aborting\nRunning: sh dumpstack.sh 20115")
+    assert failure_cause(fpe) == "the autopilot aborted on a floating-point exception"
+    assert failure_cause("PX4 (px4) stopped (killed by signal 9)") == "the autopilot was killed by signal 9"
+    assert failure_cause("ArduPilot (arduplane) stopped (exit status 1)") == "ArduPilot (arduplane) stopped (exit status 1)"
+    cluster = "task error on the cluster: KilledWorker: " + "x" * 200
+    assert failure_cause(cluster).startswith("task error on the cluster: KilledWorker") and len(failure_cause(cluster)) == 80
+    assert failure_cause(None) == failure_cause("  ") == "no error recorded"
+
+    def rec(i: int, status: str, figures: dict, error: str | None = None, note: str | None = None) -> RunRecord:
+        return RunRecord(f"r{i}", i, status, {}, figures, error, note=note)
+
+    recs = [rec(0, "ok", {"success": 1.0}), rec(1, "ok", {"success": 1.0}),
+            rec(2, "ok", {"success": 0.0, "crashed": 1.0, "crash_phase": 10.0}, note="crashed at t = 9 s in landing"),
+            rec(3, "ok", {"success": 0.0, "crashed": 1.0, "crash_phase": 7.0}, note="crashed at t = 4 s in takeoff"),
+            rec(4, "ok", {"success": 0.0}, note="crashed at t = 50.0 s in back-transition: it hit the ground"),
+            rec(5, "ok", {"success": 0.0}, note="the mission did not end within 900 s (simulated): still armed"),
+            rec(6, "failed", {}, fpe), rec(7, "failed", {}, fpe), rec(8, "failed", {}, cluster[:60]),
+            rec(9, "pending", {})]
+    assert endings(recs) == (
+        "how the 9 flights ended: 2 landed upright; 3 crashed (1 in landing, 1 in takeoff, 1 in back-transition); "
+        "1 still flying at the time limit; 3 failed, no figures (2 the autopilot aborted on a floating-point "
+        "exception, 1 task error on the cluster: KilledWorker: xxxxxxxxxxxxxxxxxxx)")
+
+
 def test_the_sitl_kind_runs_one_autopilot_per_core_by_default() -> None:
     import os
 
@@ -245,6 +277,8 @@ def test_the_campaign_summary_counts_bins_and_ranks_the_worst_flights(tmp_path: 
     head = lines.index("the worst flights (3 not a success):")
     ranked = [ln.split(":", 1)[1] for ln in lines[head + 1:] if "(wind.from_deg" in ln]
     assert "failed: ArduPilot stopped" in ranked[0] and "crashed" in ranked[1] and "not upright" in ranked[2]
+    assert ("how the 12 flights ended: 9 landed upright; 1 crashed (1 in landing); 1 not landed upright "
+            "otherwise; 1 failed, no figures (1 ArduPilot stopped)") in lines
     worst_id = next(r.id for r in recs if r.status == "failed")
     cmd = (tmp_path / "runs" / f"{worst_id}.command").read_text()
     assert "--settings" in cmd and "from_deg = 180.0" in (tmp_path / "runs" / f"{worst_id}.toml").read_text()

@@ -3,6 +3,9 @@
 * the success rate (landed upright) with its Wilson 95 % interval, overall and in bins of each varied
   quantity (rates.py; the bins of the summary plot: each distinct value when there are at most 8, else up
   to 8 bins of equal counts);
+* how the flights ended (``endings``): landed upright, crashed (by the phase of the crash), not landed by the
+  mission's time limit, otherwise not upright, and failed (no figures) by cause, an autopilot that aborted
+  named apart from a worker that died;
 * ``campaign.png``: the rate against the wind speed and against the wind direction (each flight's own
   steady wind, varied or fixed), and the touchdown points on a map around the mission's landing point;
 * the worst flights, each with the command that flies it again (its settings and autopilot parameters
@@ -14,12 +17,15 @@
 from __future__ import annotations
 
 import math
+import re
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from ..files import atomic_write
+from ..flight.phases import phase_name
 from .plot import COLOURS, DPI, _bins
 from .rates import FAILED, PENDING, SUCCESS, UNSUCCESSFUL, outcomes, rate_of, wilson_interval
 
@@ -61,6 +67,65 @@ def worst(records: Sequence) -> list:
     return sorted((r for r in records if r.status != "pending"), key=key)
 
 
+_CRASH_NOTE = re.compile(r"^crashed at t = \S+ s in ([\w-]+)")
+_ABORTS = (("Floating point exception", "the autopilot aborted on a floating-point exception"),
+           ("Segmentation fault", "the autopilot crashed on a segmentation fault"))
+_SIGNAL = re.compile(r"killed by signal (\d+)")
+
+
+def failure_cause(error: str | None) -> str:
+    """A short cause of a failed flight (no figures) from its error text: an autopilot's abort is named by
+    what it printed (``ERROR: Floating point exception``) or the signal that stopped it, anything else by
+    its first line (a worker that died: ``task error on the cluster: ...``)."""
+    text = (error or "").strip() or "no error recorded"
+    if text.startswith(("ArduPilot", "PX4")):
+        for key, cause in _ABORTS:
+            if key in text:
+                return cause
+        m = _SIGNAL.search(text.splitlines()[0])
+        if m:
+            return f"the autopilot was killed by signal {m.group(1)}"
+    first = text.splitlines()[0]
+    return first if len(first) <= 80 else first[:77] + "..."
+
+
+def endings(records: Sequence) -> str:
+    """How the flights done ended, one line: landed upright; crashed, by phase (``crash_phase``, else the
+    note); not landed within the mission's time limit; not upright otherwise; failed, by cause."""
+    done = [r for r in records if r.status != "pending"]
+    ok = crashed = timed_out = other = 0
+    phases: Counter[str] = Counter()
+    failed: Counter[str] = Counter()
+    for r in done:
+        f, note = r.figures or {}, r.note or ""
+        if r.status == "failed":
+            failed[failure_cause(r.error)] += 1
+        elif f.get("success") == 1.0:
+            ok += 1
+        elif f.get("crashed") == 1.0 or note.startswith("crashed"):
+            crashed += 1
+            code, m = f.get("crash_phase"), _CRASH_NOTE.match(note)
+            phases[phase_name(code) if code is not None else (m.group(1) if m else "unknown")] += 1
+        elif note.startswith("the mission did not end"):
+            timed_out += 1
+        else:
+            other += 1
+
+    def by(c: Counter[str], what: str) -> str:
+        return " (" + ", ".join(f"{n} {what}{k}" for k, n in c.most_common()) + ")" if c else ""
+
+    parts = [f"{ok} landed upright"]
+    if crashed:
+        parts.append(f"{crashed} crashed" + by(phases, "in "))
+    if timed_out:
+        parts.append(f"{timed_out} still flying at the time limit")
+    if other:
+        parts.append(f"{other} not landed upright otherwise")
+    if failed:
+        parts.append(f"{sum(failed.values())} failed, no figures" + by(failed, ""))
+    return f"how the {len(done)} flights ended: " + "; ".join(parts)
+
+
 def _why(r) -> str:  # type: ignore[no-untyped-def]
     if r.status == "failed":
         return f"failed: {r.error}"
@@ -74,7 +139,7 @@ def _why(r) -> str:  # type: ignore[no-untyped-def]
 def report_lines(study, records: Sequence, out_dir: Path | None = None, n_worst: int = WORST) -> list[str]:
     codes = outcomes(records, study.figures)
     rate = rate_of(codes, study.figures)
-    lines = [f"landed upright: {rate.text()}"]
+    lines = [f"landed upright: {rate.text()}", endings(records)]
     for name in study.varied:
         x = _setting(study, records, name)
         bins = binned_rates(x, codes)
