@@ -223,11 +223,11 @@ def figures_of(csv: Path) -> dict[str, float]:
     return flight_figures(res, landing, 0, None)[0]
 
 
-def test_a_flight_that_is_not_a_success_keeps_its_csv_and_ulog_and_a_refused_draw_fails_its_flight(
+def test_a_flight_that_is_not_a_success_keeps_its_csv_and_ulog_and_a_draw_out_of_range_is_refused(
         fmu_path: Path, tmp_path: Path) -> None:
     """A mission cut short by the time limit is a completed flight that is not a success: its CSV and PX4's ULog
-    are kept (runs/<id>.csv, .ulg) and the summary points at both; a drawn autopilot parameter outside PX4's
-    range fails its flight, naming it, before PX4 starts."""
+    are kept (runs/<id>.csv, .ulg) and the summary points at both; a distribution of an autopilot parameter
+    that draws outside PX4's range is refused with the study file, naming the key, before any flight."""
     study = load_study(study_file(tmp_path, """
         [study]
         name = "{name}"
@@ -252,7 +252,8 @@ def test_a_flight_that_is_not_a_success_keeps_its_csv_and_ulog_and_a_refused_dra
     md = (out / "campaign.md").read_text()
     assert f"python -m viewer {csv}" in md and f"PX4's log: {ulg}" in md
 
-    drawn = load_study(study_file(tmp_path, """
+    with pytest.raises(StudyError) as e:      # a draw PX4 would refuse: the study's error, before any flight
+        load_study(study_file(tmp_path, """
         [study]
         name = "{name}"
         kind = "sitl"
@@ -264,6 +265,5 @@ def test_a_flight_that_is_not_a_success_keeps_its_csv_and_ulog_and_a_refused_dra
         low = 0.9
         high = 1.0
         """, "drawn"))
-    res = run_study(drawn, tmp_path / "out2", fmu=fmu_path, workers=1)
-    (r,) = res.records
-    assert r.status == "failed" and "MPC_THR_HOVER" in r.error and "outside PX4's range 0.1 to 0.8" in r.error, r.error
+    assert e.value.key == "vary.ap.MPC_THR_HOVER.dist" and "outside PX4's range 0.1 to 0.8" in str(e.value), e.value
+    assert not (tmp_path / "out2").exists()

@@ -170,6 +170,10 @@ BAD = [
     ("[vary.\"turbulence.seed\"]\ndist = \"integers\"\nlow = 9\nhigh = 2\n",
      ("vary.turbulence.seed.low", "must be <= high")),
     ("[vary.\"wind.speed\"]\ngrid = [1.0, -2.0]\n", ("vary.wind.speed.grid", "beyond reason")),
+    ("samples = 40\n[vary.\"wind.speed\"]\ndist = \"normal\"\nmean = 2.0\nstd = 2.0\n",
+     ("vary.wind.speed.dist", "of 40 is -")),
+    ("samples = 3\n[vary.\"wind.speed\"]\ndist = \"uniform\"\nlow = -3.0\nhigh = -1.0\n",
+     ("vary.wind.speed.dist", "beyond reason")),
     ("[vary.replicate]\ngrid = [0.5]\n", ("vary.replicate.grid", "is not an integer")),
 ]
 

@@ -357,6 +357,7 @@ class Study:
         n = self.n_runs
         if n > MAX_RUNS:
             raise err(f"{n} runs exceed the limit of {MAX_RUNS}", "study")
+        self._check_draws(err)
         # the computation, on the nominal vehicle
         impl.validate(self.computation, self.nominal_overrides(), err)
         # every grid point (random quantities at their centre) must be a vehicle the FMU accepts
@@ -446,6 +447,22 @@ class Study:
             mean = v.mean if v.mean is not None else (1.0 if v.relative else base)
             if not mean > 0:
                 raise err(f"a lognormal needs a mean > 0 (mean = {mean!r})", *path, "mean")
+
+    def _check_draws(self, err: Err) -> None:
+        """The smallest and the largest draw of every continuous distribution of a setting (wind, turbulence,
+        an autopilot parameter ``ap.NAME`` against the PX4 build's range, ...) are values the computation
+        accepts: a draw it would refuse is the study's error, before any run starts, not one run's failure."""
+        for v in self.vary:
+            if v.is_grid or v.dist in ("integers", None) or v.dist not in DISTRIBUTIONS or not self.samples:
+                continue
+            if _is_parameter(v.name) or v.name in DERIVED:
+                continue
+            d = v.draw(self.base_value(v.name), self.seed, self.samples)
+            for s in dict.fromkeys((int(np.argmin(d)), int(np.argmax(d)))):
+                problem = self.kind_impl.check_input(self.computation, v.name, float(d[s]))
+                if problem:
+                    raise err(f"{v.name}: draw {s + 1} of {self.samples} is {float(d[s])!r}: {problem} (narrow the "
+                              f"distribution, or use a uniform inside the range)", "vary", v.name, "dist")
 
     def _check_points(self, err: Err) -> None:
         params = {v.name for v in self.vary if _is_parameter(v.name) or v.name in DERIVED}
