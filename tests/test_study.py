@@ -40,6 +40,23 @@ n = 10
 
 # --- the examples ------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("path", sorted(EXAMPLES.rglob("*.toml")), ids=lambda p: str(p.relative_to(EXAMPLES)))
+def test_every_shipped_study_loads_and_plans(path: Path) -> None:
+    """Every study file under examples/studies/ (the ones docs/sweeps.md and docs/sitl.md tell users to run)
+    loads, and plans as many runs as it says."""
+    st = load_study(path)
+    plan = st.plan()
+    assert len(plan) == st.n_runs > 0 and len({r.id for r in plan}) == len(plan)
+
+
+def test_the_lean_limit_study_flies_the_wind_limit_study_s_directions() -> None:
+    """lean_limit.toml's 4 and 5 m/s flights have wind_limit.toml's 8 directions (its 2500 row, docs/sitl.md)."""
+    lean, limit = load_study(EXAMPLES / "mavion" / "lean_limit.toml"), load_study(EXAMPLES / "mavion" / "wind_limit.toml")
+    dirs = {round(r.values["wind.from_deg"], 9) for r in lean.plan()}
+    assert len(dirs) == 8 and dirs == {round(r.values["wind.from_deg"], 9) for r in limit.plan()}
+    assert {r.values["ap.Q_ANGLE_MAX"] for r in lean.plan()} == {3000.0, 3500.0}
+
+
 def test_examples_load_and_plan():
     cg = load_study(EXAMPLES / "cg_vs_elevon.toml")
     assert cg.kind == "trim" and cg.figures == ("peak_delta_deg", "max_speed")
