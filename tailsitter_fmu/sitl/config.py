@@ -20,6 +20,11 @@ class SitlError(RuntimeError):
     """A SITL run that cannot start or did not finish; the message says why."""
 
 
+# how the error of a mission cut short by its time limit begins (flight.py raises it; a campaign records such
+# a flight as completed and not a success, and its summary counts it apart)
+TIME_LIMIT = "the mission did not end within"
+
+
 def say_now(text: str) -> None:
     """A line of the run's progress, on standard output at once (also into a pipe: ``| tee flight.txt``, a
     test waiting for it), not when the buffer fills or the run ends."""

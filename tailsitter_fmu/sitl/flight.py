@@ -32,7 +32,7 @@ from ..parameters import default_parameters, standing_pos_d
 from ..simulation import Unpacked, unpack, write_result
 from . import affinity
 from .ardupilot_flight import DEFAULT_PARM, Ardupilot  # noqa: F401 (DEFAULT_PARM: the API)
-from .config import Config, Result, SitlError, data_file, keep_newest  # noqa: F401 (the module's API)
+from .config import TIME_LIMIT, Config, Result, SitlError, data_file, keep_newest  # noqa: F401 (the module's API)
 from .core import MAX_SPIN_US
 from .environment import Environment
 from .mavlink import Link, LinkError, VehicleState
@@ -166,7 +166,7 @@ def fly_to_disarm(link: Link, session: Session, cfg: Config) -> None:
             phase = now
         session.check()
         if session.t > t_end:
-            raise SitlError(f"the mission did not end within {cfg.time_limit:g} s (simulated): still armed in "
+            raise SitlError(f"{TIME_LIMIT} {cfg.time_limit:g} s (simulated): still armed in "
                             f"{link.state.mode_name} at t = {session.t:.1f} s")
         if not session.running:
             raise SitlError("the bridge stopped serving")

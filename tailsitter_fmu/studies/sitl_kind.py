@@ -578,7 +578,7 @@ class SitlKind(Kind):
         from ..fmu import loop_library
         from ..sitl import mission as missions
         from ..sitl.core import Home
-        from ..sitl.flight import Config, write_rows
+        from ..sitl.flight import TIME_LIMIT, Config, write_rows
         from ..sitl.instances import claim
 
         spec: SitlSpec = task.spec
@@ -626,7 +626,7 @@ class SitlKind(Kind):
                     problem = check_logged(spec.ap, logged, "PX4") if logged else None
                 else:
                     problem = check_logged(spec.ap, log_parameters(res.log))
-            timed_out = bool(res.error and res.error.startswith("the mission did not end within"))
+            timed_out = bool(res.error and res.error.startswith(TIME_LIMIT))
             failed = problem or (res.error if res.error and not figures["crashed"] and not timed_out else None)
             if not len(res.rows) and not failed:
                 failed = "the flight recorded nothing"

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..files import atomic_write
 from ..flight.phases import phase_name
+from ..sitl.config import TIME_LIMIT
 from .plot import COLOURS, DPI, _bins
 from .rates import FAILED, PENDING, SUCCESS, UNSUCCESSFUL, outcomes, rate_of, wilson_interval
 
@@ -106,7 +107,7 @@ def endings(records: Sequence) -> str:
             crashed += 1
             code, m = f.get("crash_phase"), _CRASH_NOTE.match(note)
             phases[phase_name(code) if code is not None else (m.group(1) if m else "unknown")] += 1
-        elif note.startswith("the mission did not end"):
+        elif note.startswith(TIME_LIMIT):
             timed_out += 1
         else:
             other += 1

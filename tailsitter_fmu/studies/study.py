@@ -453,10 +453,8 @@ class Study:
         an autopilot parameter ``ap.NAME`` against the PX4 build's range, ...) are values the computation
         accepts: a draw it would refuse is the study's error, before any run starts, not one run's failure."""
         for v in self.vary:
-            if v.is_grid or v.dist in ("integers", None) or v.dist not in DISTRIBUTIONS or not self.samples:
-                continue
-            if _is_parameter(v.name) or v.name in DERIVED:
-                continue
+            if v.is_grid or v.dist == "integers" or _is_parameter(v.name) or v.name in DERIVED:
+                continue    # (a grid's values and an integers range's ends are checked where they are read)
             d = v.draw(self.base_value(v.name), self.seed, self.samples)
             for s in dict.fromkeys((int(np.argmin(d)), int(np.argmax(d)))):
                 problem = self.kind_impl.check_input(self.computation, v.name, float(d[s]))
