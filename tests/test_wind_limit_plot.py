@@ -48,3 +48,30 @@ def test_hover_trim_is_level_flight_at_the_wind_speed() -> None:
     assert dmax == pytest.approx(math.degrees(0.5)) and d.max() < dmax
     _, d_pi, _, _ = plot.hover_trim({"Cla": math.pi})
     assert d_pi.max() > dmax
+
+
+def test_the_figure_shows_the_rates_and_both_trim_curves(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The PNG docs/sitl.md shows, read back as pixels: in the top panel the rate's blue points sit high on the
+    left (landed at 0-3 m/s) and low on the right (not at 4-6 m/s); the bottom panel has the default's blue
+    and the Cla = pi red phi-trim curves."""
+    from matplotlib.image import imread
+
+    recs = [{"id": f"{s}-{i}", "status": "ok", "values": {"wind.speed": float(s), "wind.from_deg": 45.0 * i},
+             "figures": {"success": 1.0 if s <= 3 else 0.0}} for s in range(7) for i in range(2)]
+    j = _journal(tmp_path / "runs.jsonl", recs)
+    out = tmp_path / "fig" / "wind.png"
+    monkeypatch.setattr(sys, "argv", ["wind_limit_plot.py", str(j), "--out", str(out)])
+    plot.main()
+    img = imread(out)[..., :3]
+    h, w = img.shape[:2]
+
+    def near(rgb: tuple[float, float, float]) -> np.ndarray:
+        return np.abs(img - np.array(rgb)).max(axis=2) < 0.1
+
+    blue, red = near((0.122, 0.467, 0.706)), near((0.839, 0.153, 0.157))
+    top = blue[: h // 2]
+    rows, cols = np.nonzero(top)
+    left, right = cols < w * 0.4, cols > w * 0.7
+    assert left.sum() > 50 and right.sum() > 50, (left.sum(), right.sum())
+    assert rows[left].mean() < rows[right].mean() - h / 8          # high on the left, low on the right
+    assert blue[h // 2:].sum() > 200 and red[h // 2:].sum() > 200 and red[: h // 2].sum() < 20
