@@ -40,7 +40,23 @@ n = 10
 
 # --- the examples ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("path", sorted(EXAMPLES.rglob("*.toml")), ids=lambda p: str(p.relative_to(EXAMPLES)))
+def _shipped_studies() -> list:
+    """Every study file under examples/studies/; a sitl study names the autopilot build it flies, which is
+    looked for as it loads (marked: skipped without that build, required in CI)."""
+    import tomllib
+
+    out = []
+    for p in sorted(EXAMPLES.rglob("*.toml")):
+        t = tomllib.loads(p.read_text())
+        marks = []
+        if t.get("study", {}).get("kind") == "sitl":
+            marks = [pytest.mark.requires_px4 if t.get("sitl", {}).get("autopilot") == "px4"
+                     else pytest.mark.requires_ardupilot]
+        out.append(pytest.param(p, marks=marks, id=str(p.relative_to(EXAMPLES))))
+    return out
+
+
+@pytest.mark.parametrize("path", _shipped_studies())
 def test_every_shipped_study_loads_and_plans(path: Path) -> None:
     """Every study file under examples/studies/ (the ones docs/sweeps.md and docs/sitl.md tell users to run)
     loads, and plans as many runs as it says."""
@@ -49,6 +65,7 @@ def test_every_shipped_study_loads_and_plans(path: Path) -> None:
     assert len(plan) == st.n_runs > 0 and len({r.id for r in plan}) == len(plan)
 
 
+@pytest.mark.requires_ardupilot   # (a sitl study looks for its ArduPlane as it loads)
 def test_the_lean_limit_study_flies_the_wind_limit_study_s_directions() -> None:
     """lean_limit.toml's 4 and 5 m/s flights have wind_limit.toml's 8 directions (its 2500 row, docs/sitl.md)."""
     lean, limit = load_study(EXAMPLES / "mavion" / "lean_limit.toml"), load_study(EXAMPLES / "mavion" / "wind_limit.toml")
